@@ -1,0 +1,359 @@
+"""The task file: phases with contact modes, nominal poses, costs, transitions, controller.
+
+Everything a contact-rich behaviour needs is declared here, with no robot- or scene-specific
+keys: robot points and environment surfaces are referred to by the names their own files
+give them. Defaults keep small files readable; every number has a unit-obvious name.
+"""
+
+from __future__ import annotations
+
+from typing import Annotated, Literal
+
+from pydantic import Discriminator, Field, Tag, model_validator
+
+from contactplan.spec.base import (
+    Finite,
+    Name,
+    NonNegative,
+    Positive,
+    PositiveVec2,
+    Spec,
+    Vec2,
+    Vec3,
+)
+
+PositiveInt = Annotated[int, Field(gt=0)]
+Axis = Literal["x", "y", "z"]
+
+
+# --- contacts -----------------------------------------------------------------------------
+
+
+class RegionSampling(Spec):
+    """Where to sample a contact location: a named environment region or an inline rectangle.
+
+    The rectangle is in the surface's (u, v) coordinates. Locations are drawn from a 2-D Halton
+    sequence, so the same region sampled in several phases yields the same locations and the
+    pose-sequence search can keep a contact where it is.
+    """
+
+    name: str | None = Field(None, description="a region of the environment file")
+    center: Vec2 | None = Field(None, description="rectangle centre (u, v) on the surface [m]")
+    size: PositiveVec2 | None = Field(None, description="rectangle extents (u, v) [m]")
+    samples: PositiveInt = Field(1, description="number of sampled locations")
+    sampler: Literal["halton"] = "halton"
+    skip: Annotated[int, Field(ge=0)] = Field(0, description="Halton points skipped first")
+    scramble: bool = Field(False, description="scrambled Halton (deterministic for a seed)")
+    seed: Annotated[int, Field(ge=0)] = 0
+
+    @model_validator(mode="after")
+    def _name_or_rectangle(self) -> RegionSampling:
+        if self.name is None and self.size is None:
+            raise ValueError("give either 'name' (an environment region) or 'size'")
+        if self.name is not None and (self.size is not None or self.center is not None):
+            raise ValueError("give either 'name' or 'center'/'size', not both")
+        return self
+
+
+class ContactSpec(Spec):
+    """One contact of a mode: a robot point (or foot sole) on an environment surface."""
+
+    point: str = Field(description="robot point, or foot name for a planar contact")
+    surface: str = Field(description="environment surface, e.g. 'platform.top'")
+    kind: Literal["point", "planar"] = Field(
+        "point", description="point: a 3-D point force; planar: a foot sole flat on the surface"
+    )
+    mu: Positive | None = Field(
+        None, description="friction coefficient (box model); default: the surface's friction"
+    )
+    force_max: Positive = Field(3000.0, description="upper bound of the normal force [N]")
+    force_min: NonNegative = Field(0.0, description="lower bound of the normal force [N]")
+    at: Vec2 | None = Field(None, description="fixed location (u, v) on the surface [m]")
+    region: RegionSampling | None = Field(None, description="sampled locations")
+    yaw: Finite | None = Field(
+        None, description="planar only: sole x axis angle from the surface u axis [rad]"
+    )
+    yaw_tolerance: NonNegative | None = Field(
+        None, description="planar only: allowed yaw deviation [rad]; None: yaw is free"
+    )
+
+    @model_validator(mode="after")
+    def _one_location(self) -> ContactSpec:
+        if self.at is not None and self.region is not None:
+            raise ValueError("give either 'at' or 'region', not both")
+        if self.force_min > self.force_max:
+            raise ValueError("force_min must not exceed force_max")
+        if self.kind == "point" and self.yaw is not None:
+            raise ValueError("'yaw' applies to planar contacts only")
+        return self
+
+
+# --- nominal poses ------------------------------------------------------------------------
+
+
+class BasePoseSpec(Spec):
+    """Floating-base pose: position [m] and roll-pitch-yaw [rad] of the base link."""
+
+    position: Vec3
+    rpy: Vec3 = (0.0, 0.0, 0.0)
+
+
+class NominalPoseSpec(Spec):
+    """A starting point of the pose optimization and the pose its shape cost pulls towards."""
+
+    name: Name | None = None
+    base: BasePoseSpec | None = Field(None, description="initial base pose")
+    joints: dict[str, Finite] = Field(
+        default_factory=dict, description="joint angles [rad]; unspecified joints are 0"
+    )
+    like: str | None = Field(
+        None, description="start from another phase's first nominal pose, then apply these"
+    )
+
+
+# --- costs --------------------------------------------------------------------------------
+
+
+class HingeCostSpec(Spec):
+    """Geometry cost r(x) = 0 for x >= 0, x^2 for x < 0 on a robot point's world coordinate."""
+
+    point: str
+    axis: Axis
+    min: Finite | None = Field(None, description="keep the coordinate above this [m]")
+    max: Finite | None = Field(None, description="keep the coordinate below this [m]")
+    weight: NonNegative = 100.0
+
+    @model_validator(mode="after")
+    def _a_bound(self) -> HingeCostSpec:
+        if self.min is None and self.max is None:
+            raise ValueError("give 'min' or 'max'")
+        return self
+
+
+class CollisionCostSpec(Spec):
+    """Hinge on the signed distance between robot collision spheres and environment bodies."""
+
+    weight: NonNegative = 1000.0
+    margin: NonNegative = Field(0.01, description="distance below which the cost starts [m]")
+
+
+class CostsSpec(Spec):
+    """Pose cost C_p: shape, geometry and force terms with their weights."""
+
+    orientation: dict[str, NonNegative] = Field(
+        default_factory=dict,
+        description="link or point -> weight on its orientation error to the nominal pose",
+    )
+    nominal: NonNegative = Field(1.0, description="weight on joint deviation from the nominal")
+    contact_force: dict[str, NonNegative] = Field(
+        default_factory=dict, description="contact point -> weight on its squared force [1/N^2]"
+    )
+    keep_out: list[HingeCostSpec] = Field(default_factory=list)
+    collision: CollisionCostSpec | None = CollisionCostSpec()
+
+
+class TorqueLimitPolicySpec(Spec):
+    """What to do when the best force distribution still exceeds a torque limit."""
+
+    raise_: dict[str, Positive] = Field(
+        default_factory=dict,
+        alias="raise",
+        description="cost path (e.g. 'orientation.utorso' or 'nominal') -> factor",
+    )
+    attempts: Annotated[int, Field(ge=0)] = 2
+
+
+# --- phases -------------------------------------------------------------------------------
+
+
+class PhaseSpec(Spec):
+    """A stage of the behaviour with a fixed contact mode."""
+
+    name: Name
+    contacts: list[ContactSpec] = Field(min_length=1)
+    nominal: list[NominalPoseSpec] = Field(min_length=1)
+    costs: CostsSpec = CostsSpec()
+    on_torque_limit: TorqueLimitPolicySpec = TorqueLimitPolicySpec()
+    hold: NonNegative = Field(1.0, description="time to hold the phase's pose on arrival [s]")
+
+
+# --- transitions --------------------------------------------------------------------------
+
+
+class SwingMotion(Spec):
+    """Lift a foot (or hand) off its contact and put it on the next phase's location."""
+
+    swing: str = Field(description="foot or robot point that moves")
+    clearance: NonNegative = Field(0.08, description="apex height above the straight path [m]")
+    lift: NonNegative = Field(0.03, description="initial lift along the surface normal [m]")
+    duration: Positive = 3.0
+    touchdown: Literal["soft", "hard"] = "hard"
+    toe_up: NonNegative = Field(0.1, description="soft touchdown: toe-up tilt [rad]")
+
+
+class RotateFootMotion(Spec):
+    """Rotate a loaded foot on its toe: toe down (heel up), yaw, toe up (heel down)."""
+
+    rotate_foot: str
+    heel_lift: NonNegative = Field(0.05, description="heel lift at the toe-down step [m]")
+    duration: Positive = 3.0
+
+
+class ReleaseMotion(Spec):
+    """Remove a contact: unload it, then move the point away along the surface normal."""
+
+    release: str
+    retreat: NonNegative = Field(0.05, description="distance moved off the surface [m]")
+    duration: Positive = 2.0
+
+
+class MoveMotion(Spec):
+    """Move the whole body to the next phase's planned pose (smooth interpolation)."""
+
+    move: Literal["pose"] = "pose"
+    duration: Positive = 3.0
+
+
+MOTION_KEYS = ("swing", "rotate_foot", "release", "move")
+
+
+def _motion_kind(value: object) -> str | None:
+    """Pick the motion model by its leading key, so errors name the right fields."""
+    if isinstance(value, dict):
+        return next((key for key in MOTION_KEYS if key in value), None)
+    for key, cls in zip(MOTION_KEYS, (SwingMotion, RotateFootMotion, ReleaseMotion, MoveMotion)):
+        if isinstance(value, cls):
+            return key
+    return None
+
+
+Motion = Annotated[
+    Annotated[SwingMotion, Tag("swing")]
+    | Annotated[RotateFootMotion, Tag("rotate_foot")]
+    | Annotated[ReleaseMotion, Tag("release")]
+    | Annotated[MoveMotion, Tag("move")],
+    Discriminator(
+        _motion_kind,
+        custom_error_type="motion_kind",
+        custom_error_message="a motion needs one of the keys: swing, rotate_foot, release, move",
+    ),
+]
+
+
+class DoneWhenSpec(Spec):
+    """Completion conditions of a transition, all of which must hold (after its motions)."""
+
+    force_above: dict[str, NonNegative] = Field(
+        default_factory=dict, description="foot -> minimum upward force it must carry [N]"
+    )
+    tracking_error_below: Positive = Field(
+        0.05, description="pelvis tracking error to the phase pose [m]"
+    )
+    settle: NonNegative = Field(0.5, description="time the conditions must hold [s]")
+
+
+class AbortSpec(Spec):
+    """Abnormal situations that stop the behaviour in a safe hold."""
+
+    tracking_error_above: Positive = Field(0.15, description="pelvis tracking error [m]")
+    tilt_above: Positive = Field(0.6, description="pelvis tilt from vertical [rad]")
+
+
+class TransitionSpec(Spec):
+    """How to get from one phase's pose to the next's."""
+
+    from_: str = Field(alias="from")
+    to: str
+    motions: list[Motion] = Field(default_factory=lambda: [MoveMotion()])
+    done_when: DoneWhenSpec = DoneWhenSpec()
+    timeout: Positive = Field(30.0, description="time after which the transition aborts [s]")
+    on_abort: Literal["hold"] = "hold"
+
+
+# --- controller ---------------------------------------------------------------------------
+
+
+class TaskGainSpec(Spec):
+    """Weight and PD gains of one task of the online pose optimization (Eq. 6)."""
+
+    weight: NonNegative
+    kp: NonNegative
+    kd: NonNegative
+
+
+class ControllerTasksSpec(Spec):
+    """The paper's Table I."""
+
+    joints: TaskGainSpec = TaskGainSpec(weight=0.05, kp=2.0, kd=0.9)
+    pelvis_position: TaskGainSpec = TaskGainSpec(weight=0.05, kp=4.0, kd=0.9)
+    foot_position: TaskGainSpec = TaskGainSpec(weight=500.0, kp=4.0, kd=0.9)
+    hand_position: TaskGainSpec = TaskGainSpec(weight=50.0, kp=4.0, kd=0.9)
+    com_position: TaskGainSpec = TaskGainSpec(weight=5.0, kp=2.0, kd=0.9)
+    torso_orientation: TaskGainSpec = TaskGainSpec(weight=500.0, kp=2.0, kd=0.0)
+
+
+class EstimatorSpec(Spec):
+    """Pelvis position/velocity estimator (steady-state multiple-model Kalman filter)."""
+
+    reference_force_fraction: Positive = Field(
+        0.5, description="feet carry less than this share of the weight: pelvis is reference"
+    )
+    process_noise: Positive = Field(1.0, description="acceleration noise density [m/s^2]")
+    measurement_noise: Positive = Field(0.002, description="reference-point position noise [m]")
+
+
+class ControllerSpec(Spec):
+    """Online controller settings."""
+
+    dt: Positive = Field(0.001, description="control period [s]")
+    regularization: NonNegative = Field(0.005, description="w_d on ||B qdot||^2")
+    tasks: ControllerTasksSpec = ControllerTasksSpec()
+    estimator: EstimatorSpec = EstimatorSpec()
+    settle: NonNegative = Field(1.0, description="settling time before the first phase [s]")
+
+
+class ConnectivitySpec(Spec):
+    """Pose-sequence cost C_c = w1 sum ||p_i(q) - p_i(q')||^2 + w2 ||B(q - q')||^2."""
+
+    contact_weight: NonNegative = Field(1.0e4, description="w1")
+    joint_weight: NonNegative = Field(1.0e1, description="w2")
+    points: list[str] | None = Field(
+        None, description="robot points p_i; default: every contact point of either phase"
+    )
+
+
+class PlannerSpec(Spec):
+    """Offline pose optimization settings."""
+
+    max_iterations: PositiveInt = Field(100, description="QP iterations per pose")
+    contact_tolerance: Positive = Field(0.001, description="contact error accepted [m]")
+    equilibrium_tolerance: Positive = Field(1.0, description="base residual accepted [N, N m]")
+
+
+class SuccessSpec(Spec):
+    """What must hold at the end of the behaviour."""
+
+    final_contacts: dict[str, str] = Field(
+        default_factory=dict, description="foot or point -> surface it must rest on at the end"
+    )
+    only_final_contacts: bool = Field(True, description="no other robot link touches anything")
+    pelvis_height_min: Finite | None = Field(
+        None, description="pelvis origin height above the mean sole height [m]"
+    )
+    tilt_max: Positive = Field(0.3, description="pelvis tilt from vertical [rad]")
+    pelvis_tracking_rms_max: Positive = Field(0.05, description="RMS pelvis tracking error [m]")
+
+
+class TaskSpec(Spec):
+    """A contact-rich behaviour."""
+
+    name: Name
+    description: str = ""
+    robot: str = Field(description="robot file, relative to this file")
+    environment: str = Field(description="environment file, relative to this file")
+    phases: list[PhaseSpec] = Field(min_length=1)
+    transitions: list[TransitionSpec] = Field(default_factory=list)
+    connectivity: ConnectivitySpec = ConnectivitySpec()
+    planner: PlannerSpec = PlannerSpec()
+    controller: ControllerSpec = ControllerSpec()
+    success: SuccessSpec = SuccessSpec()
