@@ -7,6 +7,7 @@ input. Bad input is reported as file:line:column: field path: message, never a t
 from __future__ import annotations
 
 import json
+import os
 import sys
 from collections.abc import Callable
 from pathlib import Path
@@ -40,6 +41,14 @@ def guarded(work: Callable[[], T]) -> T:
         return work()
     except SpecError as exc:
         raise _bad_input(exc) from None
+    except (typer.Exit, KeyboardInterrupt):
+        raise
+    except Exception as exc:  # an internal bug: say so briefly, keep the traceback opt-in
+        if os.environ.get("CONTACTPLAN_DEBUG"):
+            raise
+        typer.echo(f"contactplan: internal error: {type(exc).__name__}: {exc} "
+                   "(set CONTACTPLAN_DEBUG=1 for the traceback)", err=True)
+        raise typer.Exit(code=3) from None
 
 
 @app.command()
@@ -81,6 +90,111 @@ def schema(
         raise typer.Exit(code=2) from None
     json.dump(document, sys.stdout, indent=2)
     sys.stdout.write("\n")
+
+
+def _progress_bar(label: str):
+    """A rich progress callback on a terminal; None (quiet) otherwise."""
+    if not sys.stderr.isatty():
+        return None, None
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TimeRemainingColumn
+
+    bar = Progress("[progress.description]{task.description}", BarColumn(),
+                   MofNCompleteColumn(), TimeRemainingColumn(), transient=True)
+    task_id = bar.add_task(label, total=None)
+
+    def update(done: int, total: int) -> None:
+        bar.update(task_id, completed=done, total=total)
+
+    return bar, update
+
+
+def _phase_table(reports) -> None:
+    typer.echo(f"{'phase':<22}{'candidates':>11}{'feasible':>10}{'best cost':>12}{'solve s':>9}")
+    for r in reports:
+        best = f"{r.best_cost:.3g}" if r.best_cost is not None else "-"
+        typer.echo(f"{r.name:<22}{r.candidates:>11}{r.feasible:>10}{best:>12}{r.solve_time:>9.2f}")
+
+
+def run_planner(loaded, out: Path | None, workers: int | None, as_json: bool,
+                render: bool) -> tuple[dict, Path]:
+    """Plan (or reuse the cached plan) and write `out/plan.json`; exits 1 when infeasible."""
+    import shutil
+
+    from contactplan.plan.planfile import cached_plan_path, read_plan, write_plan
+    from contactplan.plan.planner import InfeasiblePlanError, plan_task
+
+    cache = cached_plan_path(loaded)
+    if cache.is_file():
+        document = read_plan(cache)
+        if not as_json:
+            typer.echo(f"reusing cached plan {cache}", err=True)
+    else:
+        bar, update = _progress_bar("planning")
+        try:
+            if bar is not None:
+                with bar:
+                    document, reports = plan_task(loaded, workers, update)
+            else:
+                document, reports = plan_task(loaded, workers, None)
+        except InfeasiblePlanError as exc:
+            if out is not None:
+                write_plan(exc.document, out / "plan.json")
+            _phase_table(exc.reports)
+            typer.echo(f"error: no feasible plan: {exc}", err=True)
+            raise typer.Exit(code=1) from None
+        write_plan(document, cache)
+        if not as_json:
+            _phase_table(reports)
+    target = (out / "plan.json") if out is not None else cache
+    if target != cache:
+        target.parent.mkdir(parents=True, exist_ok=True)
+        shutil.copyfile(cache, target)
+    if render:
+        from contactplan.analysis.snapshots import render_plan
+
+        render_plan(document, loaded.urdf_path, loaded.environment, target.parent)
+    return document, target
+
+
+@app.command()
+def plan(
+    task: TaskArg,
+    out: Annotated[Path, typer.Option("-o", "--out", help="output directory")] = Path("out"),
+    workers: Annotated[
+        int | None, typer.Option("--workers", "-j", help="processes (default: all cores)")
+    ] = None,
+    as_json: Annotated[bool, typer.Option("--json", help="print the summary as JSON")] = False,
+    render: Annotated[bool, typer.Option(help="render the chosen poses to PNG")] = True,
+) -> None:
+    """Plan the task offline: candidate poses per phase and the best pose sequence."""
+    from contactplan.spec.project import load_task
+
+    loaded = guarded(lambda: load_task(task))
+    document, target = guarded(lambda: run_planner(loaded, out, workers, as_json, render))
+    summary = plan_summary(document)
+    if as_json:
+        json.dump(summary, sys.stdout, indent=2)
+        sys.stdout.write("\n")
+    else:
+        typer.echo(f"plan: {target}  total cost {document['total_cost']:.4g}")
+        typer.echo("sequence: " + " -> ".join(document["sequence"]))
+
+
+def plan_summary(document: dict) -> dict:
+    """The machine-readable summary of a plan."""
+    phases = []
+    for phase in document["phases"]:
+        feasible = [c for c in phase["candidates"] if c["feasible"]]
+        phases.append({
+            "name": phase["name"],
+            "candidates": len(phase["candidates"]),
+            "feasible": len(feasible),
+            "best_cost": min((c["pose_cost"] for c in feasible), default=None),
+            "solve_time": sum(c["solve_time"] for c in phase["candidates"]),
+        })
+    return {"task": document["task"], "sequence": document["sequence"],
+            "total_cost": document["total_cost"], "phases": phases,
+            "planning_time": document.get("planning_time")}
 
 
 def main() -> None:  # pragma: no cover - console entry point

@@ -180,24 +180,14 @@ class PostureOptimizer:
         equality(force_rows / w, -np.array([0.0, 0.0, 1.0]))
         equality(moment_rows / w, -perp @ com)
 
-        # force boxes (the paper's box friction model)
+        # force boxes (the paper's box friction model), per force point
         for k, (c, _) in enumerate(force_frames):
             n, t1, t2 = c.surface.normal, c.surface.u_axis, c.surface.v_axis
-            share = c.force_max / len(c.force_frames) if c.kind == "point" else c.force_max
-            qp.add_constraint(_expr(blocks.on_f(k, -n), np.zeros(1)) <= 0)
-            qp.add_constraint(_expr(blocks.on_f(k, n), np.array([-share])) <= 0)
+            qp.add_constraint(_expr(blocks.on_f(k, -n), np.array([c.force_min])) <= 0)
+            qp.add_constraint(_expr(blocks.on_f(k, n), np.array([-c.force_max])) <= 0)
             for t in (t1, t2):
                 qp.add_constraint(_expr(blocks.on_f(k, t - c.mu * n), np.zeros(1)) <= 0)
                 qp.add_constraint(_expr(blocks.on_f(k, -t - c.mu * n), np.zeros(1)) <= 0)
-        start = 0
-        for c in contacts:
-            count = len(c.force_frames)
-            rows = sum(blocks.on_f(start + i, c.surface.normal) for i in range(count))
-            if c.kind == "planar":
-                qp.add_constraint(_expr(rows, np.array([-c.force_max])) <= 0)
-            if c.force_min > 0:
-                qp.add_constraint(_expr(-rows, np.array([c.force_min])) <= 0)
-            start += count
 
         # joint limits and step bounds
         joints = blocks.on_dq(np.hstack([np.zeros((robot.nj, 6)), np.eye(robot.nj)]))
@@ -331,3 +321,36 @@ class PostureOptimizer:
         error = max(contact_errors(self.robot, problem.contacts), default=0.0)
         return PostureResult(q, forces, iteration, converged, error,
                              time.perf_counter() - started, failures, history)
+
+
+def pose_cost_terms(optimizer: PostureOptimizer, problem: PoseProblem, q: np.ndarray,
+                    forces: np.ndarray) -> dict[str, float]:
+    """The pose cost C_p at (q, f), term by term (the sum is the node cost of the graph)."""
+    robot, costs = optimizer.robot, problem.costs
+    robot.update(q)
+    terms: dict[str, float] = {}
+    for frame, weight in costs.orientation.items():
+        error = pin.log3(robot.rotation(frame) @ optimizer._nominal_rotation(problem, frame).T)
+        terms[f"orientation.{frame}"] = weight * float(error @ error)
+    deviation = q[7:] - problem.q_nominal[7:]
+    terms["nominal"] = costs.nominal * float(deviation @ deviation)
+    k = 0
+    for c in problem.contacts:
+        count = len(c.force_frames)
+        weight = costs.contact_force.get(c.name, 0.0)
+        if weight > 0:
+            terms[f"contact_force.{c.name}"] = weight * float(np.sum(forces[k:k + count] ** 2))
+        k += count
+    hinge = 0.0
+    for h in costs.keep_out:
+        value = robot.position(h.point)[AXES[h.axis]]
+        if h.min is not None:
+            hinge += h.weight * min(value - h.min, 0.0) ** 2
+        if h.max is not None:
+            hinge += h.weight * min(h.max - value, 0.0) ** 2
+    terms["keep_out"] = hinge
+    if optimizer.spheres is not None and costs.collision_weight > 0:
+        distance, _, _ = optimizer._collisions(problem, costs.collision_margin)
+        terms["collision"] = costs.collision_weight * float(
+            np.sum((distance - costs.collision_margin) ** 2))
+    return terms

@@ -9,6 +9,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from contactplan.model.robot import RobotModel
+from contactplan.plan.forces import ContactBoxes
 from contactplan.plan.problem import ContactTarget
 
 
@@ -38,14 +39,9 @@ def statics_matrices(robot: RobotModel, q: np.ndarray,
     return StaticsMatrices(jt[:6], gravity[:6], jt[6:], gravity[6:], points, frames)
 
 
-def surface_frames(contacts: list[ContactTarget]) -> list[tuple[np.ndarray, np.ndarray,
-                                                                np.ndarray, float, float, float]]:
-    """Per force point: (normal, tangent u, tangent v, mu, normal force min, max)."""
-    out = []
-    for c in contacts:
-        count = len(c.force_frames)
-        for _ in range(count):
-            s = c.surface
-            out.append((s.normal, s.u_axis, s.v_axis, c.mu, c.force_min / count,
-                        c.force_max if c.kind == "planar" else c.force_max))
-    return out
+def force_boxes(contacts: list[ContactTarget]) -> ContactBoxes:
+    """The box friction model of every force point, in the order of `statics_matrices`."""
+    rows = [(c.surface.normal, c.surface.u_axis, c.surface.v_axis, c.mu, c.force_max,
+             c.force_min) for c in contacts for _ in c.force_frames]
+    n, t1, t2, mu, f_max, f_min = (np.array(column) for column in zip(*rows, strict=True))
+    return ContactBoxes(n, t1, t2, mu, f_max, f_min)

@@ -66,8 +66,13 @@ class ContactSpec(Spec):
     mu: Positive | None = Field(
         None, description="friction coefficient (box model); default: the surface's friction"
     )
-    force_max: Positive = Field(3000.0, description="upper bound of the normal force [N]")
-    force_min: NonNegative = Field(0.0, description="lower bound of the normal force [N]")
+    force_max: Positive = Field(
+        3000.0, description="upper bound of the normal force at each force point [N] "
+        "(a planar contact's force points are its sole corners)"
+    )
+    force_min: NonNegative = Field(
+        0.0, description="lower bound of the normal force at each force point [N]"
+    )
     at: Vec2 | None = Field(None, description="fixed location (u, v) on the surface [m]")
     region: RegionSampling | None = Field(None, description="sampled locations")
     yaw: Finite | None = Field(
@@ -102,9 +107,13 @@ class NominalPoseSpec(Spec):
     """A starting point of the pose optimization and the pose its shape cost pulls towards."""
 
     name: Name | None = None
-    base: BasePoseSpec | None = Field(None, description="initial base pose")
+    base: BasePoseSpec | None = Field(
+        None, description="base pose; default: that of `like` or of the previous phase"
+    )
     joints: dict[str, Finite] = Field(
-        default_factory=dict, description="joint angles [rad]; unspecified joints are 0"
+        default_factory=dict,
+        description="joint angles [rad]; unspecified joints keep the values of `like` or of "
+        "the previous phase's first nominal pose (0 in the first phase)",
     )
     like: str | None = Field(
         None, description="start from another phase's first nominal pose, then apply these"

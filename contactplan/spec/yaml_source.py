@@ -110,7 +110,7 @@ def load_yaml(path: Path) -> YamlSource:
         _fail(path, "the file is empty")
     marks: dict[Loc, tuple[int, int]] = {}
     try:
-        data = _construct(node, (), marks, path, [MAX_NODES], yaml.SafeConstructor())
+        data = _construct(node, (), marks, path, [MAX_NODES], yaml.constructor.SafeConstructor())
     except RecursionError:
         _fail(path, "the document is nested too deeply")
     except yaml.constructor.ConstructorError as exc:

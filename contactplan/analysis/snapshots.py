@@ -1,0 +1,57 @@
+"""Offscreen pictures of planned poses (the paper's Figs. 6-7) and a contact sheet of them."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from contactplan.emulator.render import Camera, render_configuration
+from contactplan.spec.environment import EnvironmentSpec
+
+
+def save_png(image: np.ndarray, path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    path.parent.mkdir(parents=True, exist_ok=True)
+    plt.imsave(path, image)
+
+
+def camera_for(q: np.ndarray) -> Camera:
+    """A three-quarter view from the robot's front right, aimed at its pelvis."""
+    target = (float(q[0]), float(q[1]), float(q[2]) - 0.1)
+    return Camera(target=target, distance=2.6, yaw=125.0, pitch=-18.0)
+
+
+def contact_sheet(images: list[np.ndarray], columns: int = 3) -> np.ndarray:
+    """Tile equally sized images row by row (white padding)."""
+    h, w, _ = images[0].shape
+    rows = (len(images) + columns - 1) // columns
+    sheet = np.full((rows * h, columns * w, 3), 255, dtype=np.uint8)
+    for i, image in enumerate(images):
+        r, c = divmod(i, columns)
+        sheet[r * h : (r + 1) * h, c * w : (c + 1) * w] = image
+    return sheet
+
+
+def render_plan(plan: dict[str, Any], urdf: Path, environment: EnvironmentSpec,
+                out_dir: Path, width: int = 480, height: int = 360) -> list[Path]:
+    """One PNG per phase of the chosen sequence, and `poses.png` with all of them."""
+    by_id = {c["id"]: c for phase in plan["phases"] for c in phase["candidates"]}
+    paths, images = [], []
+    for k, node in enumerate(plan["sequence"]):
+        q = np.asarray(by_id[node]["q"])
+        image = render_configuration(urdf, environment, q, camera_for(q), width, height)
+        path = out_dir / f"pose_{k}_{node.split('/')[0]}.png"
+        save_png(image, path)
+        paths.append(path)
+        images.append(image)
+    if images:
+        sheet = out_dir / "poses.png"
+        save_png(contact_sheet(images), sheet)
+        paths.append(sheet)
+    return paths

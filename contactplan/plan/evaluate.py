@@ -1,0 +1,185 @@
+"""Solve and judge one candidate: pose optimization, best force distribution, torque check.
+
+The verdict is computed from the final pose alone: contact errors by forward kinematics,
+equilibrium and torques from the force distribution that minimises the worst torque-to-limit
+ratio (the optimizer's own forces are arbitrary among many, so they prove nothing), joint
+limits, and the worst penetration of the robot's collision spheres into the scene.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from contactplan.model.collision_spheres import robot_spheres
+from contactplan.model.environment import Environment
+from contactplan.model.robot import RobotModel
+from contactplan.plan.candidates import CandidateDescriptor
+from contactplan.plan.forces import min_torque_ratio
+from contactplan.plan.posture import (
+    PostureOptimizer,
+    PostureSettings,
+    contact_errors,
+    pose_cost_terms,
+)
+from contactplan.plan.problem import PoseProblem, contact_targets, resolve_costs
+from contactplan.plan.statics import force_boxes, statics_matrices
+from contactplan.spec.project import LoadedTask, load_task
+
+PENETRATION_LIMIT = -0.02  # m: sphere approximations of boxes may graze this much
+
+
+@dataclass
+class Context:
+    """Per-process planning state: the task, the robot model and the optimizer."""
+
+    loaded: LoadedTask
+    robot: RobotModel
+    env: Environment
+    optimizer: PostureOptimizer
+
+    @classmethod
+    def from_task(cls, loaded: LoadedTask) -> Context:
+        robot = RobotModel(loaded.urdf_path, loaded.robot)
+        env = Environment.from_spec(loaded.environment)
+        settings = PostureSettings(max_iterations=loaded.task.planner.max_iterations,
+                                   contact_tolerance=loaded.task.planner.contact_tolerance)
+        optimizer = PostureOptimizer(robot, env, robot_spheres(robot), settings)
+        return cls(loaded, robot, env, optimizer)
+
+
+_CONTEXT: Context | None = None
+
+
+def init_worker(task_path: str) -> None:
+    """Process-pool initializer: load the task and build the models once per worker."""
+    global _CONTEXT
+    _CONTEXT = Context.from_task(load_task(Path(task_path)))
+
+
+def evaluate_in_worker(descriptor: CandidateDescriptor) -> dict[str, Any]:
+    assert _CONTEXT is not None, "init_worker was not called"
+    return evaluate(_CONTEXT, descriptor)
+
+
+def build_problem(ctx: Context, d: CandidateDescriptor, factors: dict[str, float]) -> PoseProblem:
+    phase = ctx.loaded.task.phases[d.phase]
+    locations = {k: np.asarray(uv) for k, uv in d.locations}
+    return PoseProblem(
+        phase=phase.name,
+        candidate_id=f"{phase.name}/{d.index}",
+        contacts=contact_targets(ctx.robot, ctx.env, phase, locations),
+        q_nominal=np.asarray(d.q_nominal),
+        costs=resolve_costs(ctx.robot, phase.costs, factors),
+        sample=[v for _, uv in d.locations for v in uv],
+    )
+
+
+def judge(ctx: Context, problem: PoseProblem, q: np.ndarray) -> dict[str, Any]:
+    """Every check of a final pose, from the pose alone."""
+    robot = ctx.robot
+    tol = ctx.loaded.task.planner
+    statics = statics_matrices(robot, q, problem.contacts)
+    boxes = force_boxes(problem.contacts)
+    solution = min_torque_ratio(statics.base_map, statics.base_gravity, statics.joint_map,
+                                statics.joint_gravity, robot.effort, boxes)
+    robot.update(q)
+    errors = contact_errors(robot, problem.contacts)
+    below = np.maximum(robot.q_min - q[7:], 0.0)
+    above = np.maximum(q[7:] - robot.q_max, 0.0)
+    limit_excess = float(np.max(np.maximum(below, above), initial=0.0))
+    penetration, pair = ctx.optimizer.worst_penetration(problem)
+    violations = []
+    worst_contact = max(errors, default=0.0)
+    if worst_contact > tol.contact_tolerance:
+        k = int(np.argmax(errors))
+        violations.append(f"contact: {problem.contacts[k].name} is {worst_contact * 1e3:.1f} mm "
+                          "off its target (out of reach?)")
+    if not solution.ok or solution.residual > tol.equilibrium_tolerance:
+        violations.append(f"equilibrium: no force distribution within the boxes balances the "
+                          f"robot (residual {solution.residual:.1f} N, N m)")
+    elif solution.ratio > 1.0:
+        j = int(np.argmax(np.abs(solution.torques) / robot.effort))
+        violations.append(f"torque: {robot.joint_names[j]} needs {abs(solution.torques[j]):.0f} "
+                          f"N m > {robot.effort[j]:.0f} N m (ratio {solution.ratio:.2f})")
+    if limit_excess > 1e-6:
+        violations.append(f"joint_limits: exceeded by {limit_excess:.4f} rad")
+    if penetration < PENETRATION_LIMIT:
+        violations.append(f"collision: {pair} penetrates {-penetration * 1e3:.0f} mm")
+    return {"solution": solution, "statics": statics, "errors": errors,
+            "penetration": penetration, "penetration_pair": pair, "violations": violations}
+
+
+def _target(contact, position: np.ndarray) -> np.ndarray:
+    """Where a force point should be: its target, or its projection on the surface."""
+    if contact.kind == "point" and contact.position is not None:
+        return contact.position
+    normal = contact.surface.normal
+    return position - normal * float(normal @ (position - contact.surface.origin))
+
+
+def evaluate(ctx: Context, d: CandidateDescriptor) -> dict[str, Any]:
+    """Solve one candidate, re-optimizing with the torque-limit policy when needed."""
+    phase = ctx.loaded.task.phases[d.phase]
+    policy = phase.on_torque_limit
+    problem = build_problem(ctx, d, {})
+    result = ctx.optimizer.solve(problem)
+    verdict = judge(ctx, problem, result.q)
+    attempts = 0
+    total_time, iterations = result.solve_time, result.iterations
+    while (verdict["solution"].ok and verdict["solution"].ratio > 1.0 and policy.raise_
+           and attempts < policy.attempts):
+        attempts += 1
+        factors = {path: factor ** attempts for path, factor in policy.raise_.items()}
+        problem = build_problem(ctx, d, factors)
+        result = ctx.optimizer.solve(problem, q0=result.q)
+        total_time += result.solve_time
+        iterations += result.iterations
+        verdict = judge(ctx, problem, result.q)
+    solution = verdict["solution"]
+    terms = pose_cost_terms(ctx.optimizer, problem, result.q, solution.forces)
+    robot = ctx.robot
+    robot.update(result.q)
+    frames = verdict["statics"].frames
+    contacts = []
+    k = 0
+    for c in problem.contacts:
+        for frame in c.force_frames:
+            contacts.append({
+                "contact": c.name, "frame": frame,
+                "surface": c.surface.name,
+                "target": _target(c, robot.position(frame)).tolist(),
+                "normal": c.surface.normal.tolist(),
+                "tangents": [c.surface.u_axis.tolist(), c.surface.v_axis.tolist()],
+                "mu": c.mu, "force_min": c.force_min, "force_max": c.force_max,
+                "force": solution.forces[k].tolist(),
+            })
+            k += 1
+    assert k == len(frames)
+    points = {name: robot.position(robot.frame_of(name)).tolist()
+              for name in list(robot.spec.points) + list(robot.spec.feet) +
+              list(robot.spec.hands)} if robot.spec else {}
+    return {
+        "id": problem.candidate_id,
+        "q": result.q.tolist(),
+        "pose_cost": float(sum(terms.values())),
+        "cost_terms": terms,
+        "feasible": not verdict["violations"],
+        "contacts": contacts,
+        "torques": dict(zip(robot.joint_names, map(float, solution.torques), strict=True)),
+        "torque_ratio": float(solution.ratio),
+        "violations": verdict["violations"],
+        "sample": problem.sample,
+        "nominal": d.nominal,
+        "contact_error": float(max(verdict["errors"], default=0.0)),
+        "equilibrium_residual": float(solution.residual),
+        "penetration": float(verdict["penetration"]),
+        "penetration_pair": verdict["penetration_pair"],
+        "iterations": iterations,
+        "torque_policy_attempts": attempts,
+        "solve_time": total_time,
+        "points": points,
+    }

@@ -1,0 +1,63 @@
+"""plan.json: writing, reading, and the content-hash cache that lets `run` reuse a plan.
+
+The format is a contract (docs/plan-format.md): anyone can verify a plan's static
+equilibrium from this file and the URDF alone.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+from pathlib import Path
+from typing import Any
+
+from contactplan import __version__
+from contactplan.spec.project import LoadedTask
+
+PLAN_FORMAT = "contactplan.plan/1"
+CACHE_DIR = Path(os.environ.get("CONTACTPLAN_CACHE", ".contactplan-cache"))
+
+
+class PlanFileError(ValueError):
+    """A plan file that is missing, unreadable or of another format."""
+
+
+def display_path(path: Path) -> str:
+    """A path relative to the working directory when it lies below it, else absolute."""
+    try:
+        return str(path.resolve().relative_to(Path.cwd().resolve()))
+    except ValueError:
+        return str(path.resolve())
+
+
+def write_plan(document: dict[str, Any], path: Path) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_suffix(".json.tmp")
+    tmp.write_text(json.dumps(document, indent=1, allow_nan=False) + "\n")
+    tmp.replace(path)
+
+
+def read_plan(path: Path) -> dict[str, Any]:
+    try:
+        document = json.loads(Path(path).read_text())
+    except FileNotFoundError:
+        raise PlanFileError(f"{path}: file not found") from None
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise PlanFileError(f"{path}: not a readable JSON plan ({exc})") from None
+    if not isinstance(document, dict) or document.get("format") != PLAN_FORMAT:
+        raise PlanFileError(f"{path}: not a {PLAN_FORMAT} file")
+    return document
+
+
+def content_hash(loaded: LoadedTask) -> str:
+    """Hash of every input file and the planner version: equal hash, equal plan."""
+    digest = hashlib.sha256(__version__.encode())
+    for path in loaded.files():
+        digest.update(path.name.encode())
+        digest.update(path.read_bytes())
+    return digest.hexdigest()[:16]
+
+
+def cached_plan_path(loaded: LoadedTask) -> Path:
+    return CACHE_DIR / f"{loaded.task.name}-{content_hash(loaded)}" / "plan.json"
