@@ -1,0 +1,75 @@
+"""Micro-benchmark: one 1 kHz emulator tick of Atlas standing (PD + sensor reads + step).
+
+Run ``python bench/bench_emulator.py [--seconds 5]``. The standing PD (robot.yaml gains plus
+static feed-forward) is the one the emulator tests use (``tests/test_emulator.py``). Reports
+median and p99 wall time per tick in microseconds, split into read (encoders, IMU, foot
+F/T), control law, and write + physics step, and the real-time factor (simulated time /
+wall time). Timings are reported, not asserted.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "tests"))
+
+from test_emulator import FLAT, StandingPD, standing_pose  # noqa: E402
+
+from contactplan.emulator import Emulator  # noqa: E402
+from contactplan.emulator.emulator import load_spec  # noqa: E402
+from contactplan.spec.robot import RobotSpec  # noqa: E402
+
+
+def _stats(name: str, samples: list[float]) -> None:
+    us = np.array(samples) * 1e6
+    print(f"  {name:<12} median {np.median(us):7.1f} us   p99 {np.percentile(us, 99):7.1f} us")
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--seconds", type=float, default=5.0, help="simulated time")
+    parser.add_argument("--robot", type=Path, default=ROOT / "robots" / "atlas" / "robot.yaml")
+    args = parser.parse_args()
+
+    spec: RobotSpec = load_spec(args.robot, RobotSpec)
+    urdf = (args.robot.parent / spec.urdf).resolve()
+    q0 = standing_pose(urdf, spec)
+    control = StandingPD(spec, urdf, q0)
+    with Emulator(spec, FLAT, q0, urdf=urdf) as emu:
+        reads, laws, steps, ticks = [], [], [], []
+        start = time.perf_counter()
+        for _ in range(round(args.seconds / emu.dt)):
+            t0 = time.perf_counter()
+            data = emu.read()
+            t1 = time.perf_counter()
+            tau = control(data.q, data.dq)
+            t2 = time.perf_counter()
+            emu.write(tau)
+            emu.step()
+            t3 = time.perf_counter()
+            reads.append(t1 - t0)
+            laws.append(t2 - t1)
+            steps.append(t3 - t2)
+            ticks.append(t3 - t0)
+        wall = time.perf_counter() - start
+        weight = sum(w[2] for w in emu.read().foot_wrench.values())
+        print(f"{spec.name}: {len(emu.joint_names)} joints, {emu.steps} ticks of {emu.dt} s")
+        _stats("read", reads)
+        _stats("control", laws)
+        _stats("write+step", steps)
+        _stats("tick", ticks)
+        print(
+            f"  real-time factor {emu.time / wall:.1f}x  (sim {emu.time:.1f} s, wall {wall:.2f} s)"
+        )
+        print(f"  final foot force sum {weight:.1f} N (weight {control.weight:.1f} N)")
+        print(f"  info {emu.info()}")
+
+
+if __name__ == "__main__":
+    main()

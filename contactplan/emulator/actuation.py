@@ -1,0 +1,64 @@
+"""Joint actuation: pure torque control, clipped to the URDF effort limits like real drives.
+
+PyBullet creates a velocity motor on every joint by default, which would silently hold the
+robot; those are switched off once, and afterwards torques are the only joint input.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pybullet as p
+
+
+class TorqueActuators:
+    """Holds the last torque command (zero-order hold) and applies it at every physics step.
+
+    Bullet clears applied joint torques after each step, so the held command is re-sent each
+    step; the clipping statistics count one sample per joint per step.
+    """
+
+    def __init__(self, cid: int, body: int, indices: np.ndarray, effort: np.ndarray) -> None:
+        self.cid = cid
+        self.body = body
+        self.indices = [int(i) for i in indices]
+        self.effort = np.asarray(effort, dtype=float)
+        self.command = np.zeros(len(self.indices))  # as written, before clipping
+        self.applied = np.zeros(len(self.indices))  # clipped, what the joints receive
+        self.clipped = np.zeros(len(self.indices), dtype=bool)
+        self.clip_counts = np.zeros(len(self.indices), dtype=int)
+        self.samples = 0
+        if not self.indices:
+            return
+        p.setJointMotorControlArray(
+            body,
+            self.indices,
+            p.VELOCITY_CONTROL,
+            targetVelocities=[0.0] * len(self.indices),
+            forces=[0.0] * len(self.indices),
+            physicsClientId=cid,
+        )
+
+    def write(self, torques: np.ndarray) -> None:
+        """Store a new command; values beyond the effort limit saturate."""
+        tau = np.asarray(torques, dtype=float)
+        if tau.shape != self.effort.shape:
+            raise ValueError(f"torques have shape {tau.shape}, expected {self.effort.shape}")
+        if not np.all(np.isfinite(tau)):
+            raise ValueError("torque command contains NaN or infinity")
+        self.command = tau.copy()
+        self.applied = np.clip(tau, -self.effort, self.effort)
+        self.clipped = np.abs(tau) > self.effort
+
+    def apply(self) -> None:
+        """Send the held command for the coming physics step."""
+        self.samples += 1
+        if not self.indices:
+            return
+        p.setJointMotorControlArray(
+            self.body,
+            self.indices,
+            p.TORQUE_CONTROL,
+            forces=self.applied.tolist(),
+            physicsClientId=self.cid,
+        )
+        self.clip_counts += self.clipped
