@@ -180,6 +180,61 @@ def plan(
         typer.echo("sequence: " + " -> ".join(document["sequence"]))
 
 
+@app.command()
+def run(
+    task: TaskArg,
+    out: Annotated[Path, typer.Option("-o", "--out", help="output directory")] = Path("out"),
+    plan_file: Annotated[
+        Path | None, typer.Option("--plan", help="use this plan.json instead of planning")
+    ] = None,
+    inputs: Annotated[
+        Path | None, typer.Option("--inputs", help="timed operator inputs (YAML)")
+    ] = None,
+    gui: Annotated[bool, typer.Option("--gui", help="show the PyBullet window")] = False,
+    seed: Annotated[int, typer.Option("--seed", help="sensor-noise seed")] = 0,
+    workers: Annotated[int | None, typer.Option("--workers", "-j")] = None,
+    as_json: Annotated[bool, typer.Option("--json", help="print the summary as JSON")] = False,
+    max_time: Annotated[
+        float | None, typer.Option("--max-time", help="stop after this simulated time [s]")
+    ] = None,
+) -> None:
+    """Plan (or reuse the plan), execute on the emulator, log to run.mcap, judge success."""
+    from contactplan.plan.planfile import PlanFileError, read_plan
+    from contactplan.run import execute
+    from contactplan.spec.project import load_task
+
+    loaded = guarded(lambda: load_task(task))
+    if plan_file is not None:
+        try:
+            document = read_plan(plan_file)
+        except PlanFileError as exc:
+            typer.echo(f"error: {exc}", err=True)
+            raise typer.Exit(code=2) from None
+    else:
+        document, _ = guarded(lambda: run_planner(loaded, out, workers, True, False))
+    if not as_json:
+        typer.echo("executing on the emulator (headless)..." if not gui else "executing...",
+                   err=True)
+    summary, _ = guarded(lambda: execute(loaded, document, out, gui=gui, seed=seed,
+                                         inputs_path=inputs, max_time=max_time))
+    if as_json:
+        json.dump(summary.as_dict(), sys.stdout, indent=2)
+        sys.stdout.write("\n")
+    else:
+        verdict = "SUCCESS" if summary.success else "FAILED"
+        typer.echo(f"{verdict}: {summary.reason}")
+        typer.echo(f"  phases entered   {' -> '.join(summary.phases_entered)}")
+        for phase, duration in summary.phase_durations.items():
+            typer.echo(f"    {phase:<22} {duration:6.1f} s")
+        typer.echo(f"  pelvis tracking  {summary.pelvis_tracking_rms * 100:.1f} cm RMS")
+        typer.echo(f"  estimator error  {summary.estimator_rms * 100:.1f} cm RMS, "
+                   f"{summary.estimator_max * 100:.1f} cm max")
+        typer.echo(f"  simulated {summary.sim_time_s:.1f} s in {summary.wall_time_s:.1f} s "
+                   f"(real-time factor {summary.real_time_factor:.1f})")
+        typer.echo(f"  log              {out / 'run.mcap'}")
+    raise typer.Exit(code=0 if summary.success else 1)
+
+
 def plan_summary(document: dict) -> dict:
     """The machine-readable summary of a plan."""
     phases = []

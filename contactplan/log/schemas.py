@@ -183,9 +183,12 @@ BASE_ESTIMATE = TopicSchema(
                 "reference_point": _vector(
                     3, "contact point the estimate is anchored to (e.g. a stance foot) [m]"
                 ),
+                "reference_name": _string(
+                    "which reference point: a foot name from robot.yaml, or the base link"
+                ),
                 "orientation": _vector(4, "estimated orientation, quaternion [qx, qy, qz, qw]"),
             },
-            optional=("orientation",),
+            optional=("orientation", "reference_name"),
         )
     ),
 )

@@ -136,7 +136,8 @@ class ForceSolution:
 
     ``residual`` is the L1 norm of ``G f - g_base`` of the returned forces. When ``status``
     is ``"infeasible"`` the forces are the least-residual distribution within the boxes (for
-    diagnostics) and ``ratio`` is that distribution's ratio.
+    diagnostics) and ``ratio`` is that distribution's ratio. After the refinement pass the
+    ratio may exceed the LP optimum by its ``1e-6`` relative slack.
     """
 
     forces: FloatArray

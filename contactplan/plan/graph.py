@@ -29,6 +29,7 @@ from scipy.spatial.distance import cdist
 
 __all__ = [
     "InfeasibleSequenceError",
+    "LayerCosts",
     "NodeData",
     "best_sequence",
     "build_pose_graph",

@@ -30,6 +30,7 @@ from contactplan.plan.evaluate import Context, evaluate, evaluate_in_worker, ini
 from contactplan.plan.graph import NodeData, best_sequence, build_pose_graph, connectivity_costs
 from contactplan.plan.graph import value_iteration as run_value_iteration
 from contactplan.plan.planfile import PLAN_FORMAT, display_path
+from contactplan.plan.transitions import moving_points, support_pose
 from contactplan.spec.project import LoadedTask
 
 Progress = Callable[[int, int], None]
@@ -145,11 +146,34 @@ def plan_task(loaded: LoadedTask, workers: int | None = None,
         document["planning_time"] = time.perf_counter() - started
         raise InfeasiblePlanError(reports, document)
     sequence, total, sweeps = best_pose_sequence(loaded, by_phase)
+    document["transitions"] = support_poses(loaded, descriptors, by_phase, sequence)
     document["sequence"] = sequence
     document["total_cost"] = total
     document["value_iteration_sweeps"] = sweeps
     document["planning_time"] = time.perf_counter() - started
     return document, reports
+
+
+def support_poses(loaded: LoadedTask, descriptors: list[CandidateDescriptor],
+                  by_phase: list[list[dict[str, Any]]], sequence: list[str]
+                  ) -> list[dict[str, Any]]:
+    """For each transition that lifts contacts, the pose balanced without them."""
+    transitions = {t.from_: t for t in loaded.task.transitions}
+    by_id = {f"{loaded.task.phases[d.phase].name}/{d.index}": d for d in descriptors}
+    records = {r["id"]: r for layer in by_phase for r in layer}
+    ctx: Context | None = None
+    out = []
+    for k, node in enumerate(sequence[:-1]):
+        phase = loaded.task.phases[k]
+        transition = transitions.get(phase.name)
+        moving = moving_points(transition) if transition else []
+        entry: dict[str, Any] = {"from": phase.name, "to": loaded.task.phases[k + 1].name,
+                                 "support_pose": None}
+        if moving:
+            ctx = ctx or Context.from_task(loaded)
+            entry["support_pose"] = support_pose(ctx, by_id[node], records[node]["q"], moving)
+        out.append(entry)
+    return out
 
 
 def best_pose_sequence(loaded: LoadedTask, by_phase: list[list[dict[str, Any]]]

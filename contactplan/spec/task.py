@@ -262,7 +262,7 @@ class DoneWhenSpec(Spec):
 
 
 class AbortSpec(Spec):
-    """Abnormal situations that stop the behaviour in a safe hold."""
+    """Abnormal situations that stop the behaviour in a safe hold (checked every tick)."""
 
     tracking_error_above: Positive = Field(0.15, description="pelvis tracking error [m]")
     tilt_above: Positive = Field(0.6, description="pelvis tilt from vertical [rad]")
@@ -274,6 +274,13 @@ class TransitionSpec(Spec):
     from_: str = Field(alias="from")
     to: str
     motions: list[Motion] = Field(default_factory=lambda: [MoveMotion()])
+    shift: Positive = Field(
+        2.0, description="time to move onto the planned support pose before a contact lifts [s]"
+    )
+    final_move: Positive = Field(
+        2.5, description="time to move from the support pose to the next phase's pose [s] "
+        "(when no 'move' motion is given)"
+    )
     done_when: DoneWhenSpec = DoneWhenSpec()
     timeout: Positive = Field(30.0, description="time after which the transition aborts [s]")
     on_abort: Literal["hold"] = "hold"
@@ -307,8 +314,18 @@ class EstimatorSpec(Spec):
     reference_force_fraction: Positive = Field(
         0.5, description="feet carry less than this share of the weight: pelvis is reference"
     )
-    process_noise: Positive = Field(1.0, description="acceleration noise density [m/s^2]")
+    process_noise: Positive = Field(
+        1.0, description="pelvis acceleration noise, white and held over each tick [m/s^2]"
+    )
     measurement_noise: Positive = Field(0.002, description="reference-point position noise [m]")
+    stationary_velocity_noise: Positive = Field(
+        0.01, description="pelvis reference: noise of its zero-velocity pseudo-measurement [m/s]"
+    )
+    reference_hysteresis: NonNegative = Field(
+        0.05,
+        description="share of the weight by which forces must cross a switching threshold "
+        "before the reference point changes (0: the paper's heuristic exactly)",
+    )
 
 
 class ControllerSpec(Spec):
@@ -366,3 +383,4 @@ class TaskSpec(Spec):
     planner: PlannerSpec = PlannerSpec()
     controller: ControllerSpec = ControllerSpec()
     success: SuccessSpec = SuccessSpec()
+    abort: AbortSpec = AbortSpec()

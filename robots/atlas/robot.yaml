@@ -42,7 +42,7 @@ hands:
 # The ankles get a lower Kd: an unloaded foot is light (about 0.013 kg m^2 about the ankle
 # roll axis), and explicit damping at 1 kHz is unstable once Kd dt / I > 2 (30 gives 2.3).
 servo:
-  - {joints: "[lr]_leg_ak[xy]", kp: 2000.0, kd: 10.0}
+  - {joints: "[lr]_leg_ak[xy]", kp: 3000.0, kd: 10.0}
   - {joints: "back_bk[xyz]|[lr]_leg_.*", kp: 3000.0, kd: 30.0}
   - {joints: "[lr]_arm_(shz|shx|ely|elx)", kp: 300.0, kd: 3.0}
   - {joints: "[lr]_arm_(uwy|mwx|lwy)|neck_ay", kp: 30.0, kd: 0.3}

@@ -32,7 +32,7 @@ transitions:
   - from: stand
     to: foot_on_step
     motions:
-      - {swing: r_foot, clearance: 0.05, duration: 2.0, touchdown: soft}
+      - {swing: r_foot, clearance: 0.05, duration: 3.0, touchdown: soft}
     done_when: {force_above: {r_foot: 200.0}}
 success:
   final_contacts: {l_foot: ground.top, r_foot: step.top}

@@ -1,0 +1,213 @@
+"""Pelvis position and velocity: a multiple-model steady-state Kalman filter on reference points.
+
+A reference point is a robot point assumed stationary in the world: the toe of the most loaded
+foot, or the pelvis itself while the feet carry little of the weight (e.g. seated). With the
+point latched at its world position r_w, the IMU orientation R and the joint angles give the
+pelvis position it implies, p = r_w - R r_rel(q_joints); the filter fuses that with the IMU's
+acceleration in a constant-velocity model. The orientation is the IMU's, unmodified.
+
+Each reference point is one model with its own steady-state gain (one Riccati solution each,
+computed once), so an update is a handful of 3-vector operations plus the forward kinematics
+of two soles and one toe: it runs at the control rate.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+from scipy.linalg import solve_discrete_are
+
+from contactplan.control.hardware import SensorData
+from contactplan.model.robot import RobotModel
+from contactplan.spec.task import EstimatorSpec
+
+G = 9.81
+PELVIS = "pelvis"  # the reference-point name of the base itself
+
+
+@dataclass(frozen=True)
+class BaseEstimate:
+    """The estimated floating base at one tick, world frame."""
+
+    time: float
+    position: np.ndarray  # base link origin [m]
+    velocity: np.ndarray  # of the base link origin [m/s]
+    orientation: np.ndarray  # IMU quaternion [qx, qy, qz, qw], unmodified
+    reference_point: str  # foot name, or "pelvis"
+    reference_position: np.ndarray  # latched world position of that point (toe or pelvis) [m]
+    joints: np.ndarray  # measured joint positions [rad], model order
+
+    def q(self) -> np.ndarray:
+        """Full pinocchio configuration: estimated base and measured joints."""
+        return np.concatenate([self.position, self.orientation, self.joints])
+
+
+def steady_state_gain(
+    dt: float, accel_sigma: float, position_sigma: float, velocity_sigma: float | None = None
+) -> np.ndarray:
+    """Steady-state Kalman gain of one axis of a constant-velocity model, x = [p, v].
+
+    Process noise: an acceleration error of standard deviation accel_sigma held over each tick
+    (the discrete white-noise acceleration model, Q = sigma^2 G G^T with G = [dt^2/2, dt]);
+    measurement: the position (sigma position_sigma) and, if velocity_sigma is given, a velocity
+    (zero, for a stationary reference). Returns K (2 x m), m measurements; the update is
+    x = x_pred + K (z - H x_pred), x_pred the prediction with the measured acceleration.
+    """
+    a = np.array([[1.0, dt], [0.0, 1.0]])
+    g = np.array([[0.5 * dt * dt], [dt]])
+    q = accel_sigma**2 * (g @ g.T)
+    if velocity_sigma is None:
+        h, r = np.array([[1.0, 0.0]]), np.array([[position_sigma**2]])
+    else:
+        h, r = np.eye(2), np.diag([position_sigma**2, velocity_sigma**2])
+    p_prior = solve_discrete_are(a.T, h.T, q, r)
+    return p_prior @ h.T @ np.linalg.inv(h @ p_prior @ h.T + r)
+
+
+def rotation_xyzw(quat: np.ndarray) -> np.ndarray:
+    """Rotation matrix of a quaternion [qx, qy, qz, qw], normalized (Python floats: fast)."""
+    x, y, z, w = (float(c) for c in quat)
+    n = 2.0 / (x * x + y * y + z * z + w * w)
+    return np.array(
+        [
+            [1.0 - n * (y * y + z * z), n * (x * y - z * w), n * (x * z + y * w)],
+            [n * (x * y + z * w), 1.0 - n * (x * x + z * z), n * (y * z - x * w)],
+            [n * (x * z - y * w), n * (y * z + x * w), 1.0 - n * (x * x + y * y)],
+        ]
+    )
+
+
+class PelvisEstimator:
+    """Multiple-model Kalman filter on reference points (the robot file's toes and the pelvis)."""
+
+    def __init__(self, robot: RobotModel, spec: EstimatorSpec, dt: float) -> None:
+        if robot.spec is None:
+            raise ValueError("the estimator needs the robot spec (feet and base link)")
+        self.robot, self.spec, self.dt = robot, spec, float(dt)
+        self._model = robot.model
+        self._data = self._model.createData()  # own kinematics: the controller's stay untouched
+        self.feet: list[str] = list(robot.spec.feet)
+        self._sole_ids = [robot.frame_id(robot.spec.feet[f].sole) for f in self.feet]
+        self._toe_ids = [robot.frame_id(robot.spec.feet[f].toe) for f in self.feet]
+        base = self._model.frames[robot.frame_id(robot.spec.base_link)]
+        if base.parentJoint != 1:
+            raise ValueError(f"base link '{robot.spec.base_link}' is not the floating-base body")
+        # base link frame in the free-flyer joint frame (identity for a URDF root link)
+        self._base_rotation_t = base.placement.rotation.T.copy()
+        self._base_offset = base.placement.translation.copy()
+        self._base_is_joint = bool(base.placement.isIdentity())
+        self.weight = robot.mass * G
+        # one gain per model; the toes share theirs (same noise), the pelvis adds v = 0
+        toe_gain = steady_state_gain(self.dt, spec.process_noise, spec.measurement_noise)
+        self.gains: dict[str, np.ndarray] = {foot: toe_gain for foot in self.feet}
+        self.gains[PELVIS] = steady_state_gain(
+            self.dt, spec.process_noise, spec.measurement_noise, spec.stationary_velocity_noise
+        )
+        self._gain_values = {name: k.tolist() for name, k in self.gains.items()}
+        self._half_dt2 = 0.5 * self.dt * self.dt
+        self._foot_index = {foot: i for i, foot in enumerate(self.feet)}
+        self._threshold = spec.reference_force_fraction * self.weight
+        self._band = spec.reference_hysteresis * self.weight
+        self._q_local = robot.neutral()  # base at the identity: FK gives base-frame placements
+        self._q_local[:7] = [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0]
+        self._up_force = [0.0] * len(self.feet)
+        self.reset(robot.neutral())
+
+    # --- public ---------------------------------------------------------------------------
+
+    def reset(self, q0: np.ndarray) -> None:
+        """Start from a known base position, at rest; the next update() is at this instant."""
+        q0 = np.asarray(q0, dtype=float)
+        self.position = q0[:3].copy()
+        self.velocity = np.zeros(3)
+        self.reference: str | None = None  # chosen at the next update
+        self.reference_position = q0[:3].copy()
+        self._predict_next = False
+
+    def update(self, sensors: SensorData) -> BaseEstimate:
+        """One tick: predict with the IMU, pick the reference point, correct with kinematics."""
+        rotation = rotation_xyzw(sensors.imu_orientation)
+        position, velocity = self.position, self.velocity
+        if self._predict_next:
+            accel = rotation @ sensors.imu_linear_acceleration
+            accel[2] -= G
+            position += self.dt * velocity + self._half_dt2 * accel
+            velocity += self.dt * accel
+        self._predict_next = True
+
+        self._q_local[7:] = sensors.q
+        pin.forwardKinematics(self._model, self._data, self._q_local)
+        reference = self._choose_reference(rotation, sensors.foot_wrench)
+        switched = reference != self.reference
+
+        if reference == PELVIS:
+            if switched:
+                self.reference_position = position.copy()  # latch: no jump
+            (k_pp, k_pv), (k_vp, k_vv) = self._gain_values[PELVIS]
+            e_p = self.reference_position - position
+            position += k_pp * e_p - k_pv * velocity  # v = 0 is measured too
+            velocity += k_vp * e_p - k_vv * velocity
+        else:
+            toe = rotation @ self._toe_in_base(self._foot_index[reference])
+            if switched:
+                self.reference_position = position + toe  # latch: no jump
+            (k_p,), (k_v,) = self._gain_values[reference]
+            e_p = self.reference_position - toe - position
+            position += k_p * e_p
+            velocity += k_v * e_p
+        self.reference = reference
+
+        return BaseEstimate(
+            time=sensors.time,
+            position=position.copy(),
+            velocity=velocity.copy(),
+            orientation=np.array(sensors.imu_orientation, dtype=float),
+            reference_point=reference,
+            reference_position=self.reference_position.copy(),
+            joints=np.array(sensors.q, dtype=float),
+        )
+
+    def upward_forces(self) -> dict[str, float]:
+        """World-z force on each foot [N] at the last update (for logging and tests)."""
+        return dict(zip(self.feet, self._up_force, strict=True))
+
+    # --- internals ------------------------------------------------------------------------
+
+    def _choose_reference(self, rotation: np.ndarray, wrenches: dict[str, np.ndarray]) -> str:
+        """The paper's heuristic, with an optional hysteresis band against chattering.
+
+        Feet carry less than reference_force_fraction of the weight: the pelvis. Otherwise the
+        foot with the larger upward (world z) force; its sole-frame wrench is rotated to the
+        world by the sole orientation from the IMU and the joint angles.
+        """
+        up = rotation[2]  # world z axis, in the base frame
+        if not self._base_is_joint:
+            up = up @ self._base_rotation_t  # ... in the free-flyer joint frame
+        model, data, forces = self._model, self._data, self._up_force
+        for i, (foot, sole) in enumerate(zip(self.feet, self._sole_ids, strict=True)):
+            wrench = wrenches.get(foot)
+            if wrench is None:
+                forces[i] = 0.0
+            else:
+                sole_up = up @ pin.updateFramePlacement(model, data, sole).rotation
+                forces[i] = float(sole_up @ wrench[:3])
+        band, current = self._band, self.reference
+        threshold = self._threshold
+        if current is not None:
+            threshold += 0.5 * band if current == PELVIS else -0.5 * band
+        if sum(forces) < threshold:
+            return PELVIS
+        best = max(range(len(forces)), key=forces.__getitem__)
+        if current is not None and current != PELVIS:
+            if forces[best] - forces[self._foot_index[current]] <= band:
+                return current
+        return self.feet[best]
+
+    def _toe_in_base(self, foot: int) -> np.ndarray:
+        """Toe position relative to the base link origin, base frame (FK already done)."""
+        toe = pin.updateFramePlacement(self._model, self._data, self._toe_ids[foot]).translation
+        if self._base_is_joint:
+            return toe
+        return self._base_rotation_t @ (toe - self._base_offset)

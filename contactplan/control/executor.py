@@ -1,0 +1,193 @@
+"""The 1 kHz control loop on a `Hardware`: estimator, state machine, QP, servo.
+
+It never touches the emulator: it reads sensors and writes torques through the `Hardware`
+interface, so a real robot driver could run it unchanged. Everything worth logging is handed
+to an optional `observer` each tick.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from contactplan.control.estimator import BaseEstimate, PelvisEstimator
+from contactplan.control.fsm import Observation, PhaseEvent, PhaseStateMachine
+from contactplan.control.hardware import Hardware, SensorData
+from contactplan.control.inputs import OperatorInputs
+from contactplan.control.qp import OnlinePoseOptimizer, Reference
+from contactplan.control.reference import (
+    PlannedPose,
+    ReferenceGenerator,
+    segments,
+)
+from contactplan.control.servo import Servo
+from contactplan.control.static_torques import StaticTorques
+from contactplan.model.robot import RobotModel, rotation_from_quat
+from contactplan.spec.task import TaskSpec
+
+
+@dataclass
+class TickRecord:
+    """One tick's controller state, for logging."""
+
+    time: float
+    sensors: SensorData
+    estimate: BaseEstimate
+    reference: Reference
+    theta_d: np.ndarray
+    thetadot_d: np.ndarray
+    tau_d: np.ndarray
+    command: np.ndarray
+    support: list[str]
+    events: list[PhaseEvent]
+    segment: str
+
+
+@dataclass
+class ExecutionResult:
+    completed: bool
+    aborted: str | None
+    phases_entered: list[str]
+    events: list[PhaseEvent]
+    sim_time: float
+    wall_time: float
+    timings: dict[str, list[float]] = field(default_factory=dict)
+    tracking_errors: list[float] = field(default_factory=list)
+
+
+class Executor:
+    """Runs a planned behaviour on a hardware interface."""
+
+    def __init__(self, robot: RobotModel, task: TaskSpec, poses: list[PlannedPose],
+                 supports: list[PlannedPose | None], hardware: Hardware, inputs: OperatorInputs | None = None,
+                 observer: Callable[[TickRecord], None] | None = None,
+                 profile: bool = False) -> None:
+        self.robot = robot
+        self.task = task
+        self.poses = poses
+        self.hw = hardware
+        self.dt = task.controller.dt
+        self.segments = segments(task, [s is not None for s in supports])
+        self.segments[0].duration += task.controller.settle
+        self.fsm = PhaseStateMachine(task, self.segments)
+        self.reference = ReferenceGenerator(robot, poses, supports, task)
+        self.qp = OnlinePoseOptimizer(robot, task.controller)
+        # the estimator and the static torques use their own model data (separate pinocchio
+        # Data objects), so the QP's kinematics are never clobbered mid-tick
+        self.estimator = PelvisEstimator(RobotModel(robot.urdf_path, robot.spec),
+                                         task.controller.estimator, self.dt)
+        self.statics = StaticTorques(RobotModel(robot.urdf_path, robot.spec), self.dt)
+        assert robot.spec is not None
+        self.servo = Servo(robot, robot.spec.soft_touchdown_kf)
+        self.inputs = inputs
+        self.observer = observer
+        self.profile = profile
+        self.timings: dict[str, list[float]] = {"qp": [], "estimator": [], "servo": [],
+                                                 "hardware": [], "tick": []}
+
+    def _reference(self, now: float) -> tuple[Reference, list[str], set[str]]:
+        segment = self.fsm.segment
+        local = self.fsm.local_time(now)
+        if segment.kind == "hold":
+            return self.reference.hold(segment.phase)
+        return self.reference.transition(segment, local)
+
+    def _support(self, names: list[str], segment_phase: int) -> list:
+        out = []
+        a = self.poses[segment_phase]
+        b = self.poses[min(segment_phase + 1, len(self.poses) - 1)]
+        for name in names:
+            contact = a.contacts.get(name) if self.fsm.segment.kind == "hold" else (
+                b.contacts.get(name) if name in b.contacts else a.contacts.get(name))
+            if contact is not None:
+                out.append(contact)
+        return out
+
+    def run(self, max_time: float | None = None) -> ExecutionResult:
+        """Run until the behaviour completes, aborts (plus a safe-hold tail) or max_time."""
+        q0 = self.poses[0].q
+        self.qp.reset(q0)
+        self.estimator.reset(q0)
+        self.fsm.begin(0.0)
+        total = sum(s.duration for s in self.segments) + sum(
+            (s.transition.timeout if s.transition else 0.0) for s in self.segments)
+        limit = max_time if max_time is not None else total
+        hold_after_abort = 2.0
+        aborted_at: float | None = None
+        held: tuple[Reference, list[str], set[str]] | None = None
+        started = time.perf_counter()
+        errors: list[float] = []
+        sensors = self.hw.read()
+        ticks = 0
+        while True:
+            now = sensors.time
+            t0 = time.perf_counter()
+            estimate = self.estimator.update(sensors)
+            self.reference.foot_forces = self.estimator.upward_forces()
+            t1 = time.perf_counter()
+            if self.fsm.aborted:
+                if held is None:
+                    held = self._safe_hold()
+                reference, support_names, compliant = held
+            else:
+                reference, support_names, compliant = self._reference(now)
+            if self.inputs is not None:
+                self.inputs.apply(now, reference, self.robot)
+            support = self._support(support_names, self.fsm.segment.phase)
+            theta_d, thetadot_d = self.qp.step(
+                reference, estimate.position, estimate.orientation, estimate.velocity,
+                sensors.imu_angular_velocity, {c.frame for c in support})
+            t2 = time.perf_counter()
+            tau_d = self.statics.update(self.qp.q, support, reference.torques)
+            command = self.servo.command(theta_d, thetadot_d, tau_d, sensors.q, sensors.dq,
+                                         sensors.tau, compliant)
+            t3 = time.perf_counter()
+            self.hw.write(command)
+            self.hw.step()
+            sensors = self.hw.read()
+            t4 = time.perf_counter()
+            error = float(np.linalg.norm(reference.pelvis - estimate.position))
+            errors.append(error)
+            rotation = rotation_from_quat(sensors.imu_orientation)
+            tilt = float(np.arccos(np.clip(rotation[2, 2], -1.0, 1.0)))
+            forces = self.estimator.upward_forces()
+            events = self.fsm.tick(Observation(sensors.time, error, tilt, forces))
+            if self.observer is not None:
+                self.observer(TickRecord(now, sensors, estimate, reference, theta_d, thetadot_d,
+                                         tau_d, command, support_names, events,
+                                         self.fsm.segment.kind))
+            if self.profile:
+                for key, value in (("estimator", t1 - t0), ("qp", t2 - t1), ("servo", t3 - t2),
+                                   ("hardware", t4 - t3), ("tick", t4 - t0)):
+                    self.timings[key].append(value)
+            ticks += 1
+            if self.fsm.aborted and aborted_at is None:
+                aborted_at = sensors.time
+            if self.fsm.finished:
+                break
+            if aborted_at is not None and sensors.time - aborted_at >= hold_after_abort:
+                break
+            if sensors.time >= limit:
+                if not self.fsm.aborted:
+                    self.fsm.aborted = "the behaviour did not finish within its time budget"
+                break
+        return ExecutionResult(self.fsm.finished, self.fsm.aborted, self.fsm.entered,
+                               self.fsm.events, sensors.time, time.perf_counter() - started,
+                               self.timings, errors)
+
+    def _safe_hold(self) -> tuple[Reference, list[str], set[str]]:
+        """Freeze the desired pose where the controller is now, keeping current contacts."""
+        reference, support, _ = self._reference(self.fsm.start + self.fsm.local_time(
+            self.hw.read().time))
+        q = self.qp.q
+        reference.joints = q[7:].copy()
+        reference.joint_velocities = np.zeros_like(reference.joint_velocities)
+        reference.pelvis = q[:3].copy()
+        reference.pelvis_velocity = np.zeros(3)
+        for point in reference.points.values():
+            point.velocity = np.zeros(3)
+        return reference, support, set()

@@ -1,0 +1,123 @@
+"""The generic phase state machine: a linear sequence of holds and transitions.
+
+It enters the task's phases in order, runs each transition's motions, waits for the
+transition's completion conditions, and stops in a safe hold with a reason on a timeout or an
+abnormal situation (tracking error, tilt). It knows phases only by the task file's names.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from contactplan.control.reference import Segment
+from contactplan.spec.task import TaskSpec
+
+
+@dataclass
+class PhaseEvent:
+    time: float
+    phase: str
+    event: str  # enter, exit, abort
+    reason: str = ""
+
+
+@dataclass
+class Observation:
+    """What the state machine looks at each tick (from sensors and the estimator only)."""
+
+    time: float
+    tracking_error: float  # |desired pelvis - estimated pelvis| [m]
+    tilt: float  # pelvis tilt from vertical [rad]
+    foot_forces: dict[str, float]  # upward force per foot [N]
+
+
+@dataclass
+class PhaseStateMachine:
+    """Advances through `segments`; call `tick` once per control period."""
+
+    task: TaskSpec
+    segments: list[Segment]
+    index: int = 0
+    start: float = 0.0
+    done_since: float | None = None
+    aborted: str | None = None
+    finished: bool = False
+    events: list[PhaseEvent] = field(default_factory=list)
+    entered: list[str] = field(default_factory=list)
+
+    @property
+    def segment(self) -> Segment:
+        return self.segments[self.index]
+
+    def begin(self, time: float) -> None:
+        self.start = time
+        self._enter(time, self.segment.phase)
+
+    def _enter(self, time: float, phase: int) -> None:
+        name = self.task.phases[phase].name
+        self.entered.append(name)
+        self.events.append(PhaseEvent(time, name, "enter"))
+
+    def local_time(self, time: float) -> float:
+        return time - self.start
+
+    def tick(self, obs: Observation) -> list[PhaseEvent]:
+        """Check conditions, maybe advance; returns the events of this tick."""
+        if self.finished or self.aborted:
+            return []
+        before = len(self.events)
+        segment = self.segment
+        transition = segment.transition
+        limits = transition.done_when if transition else None
+        phase_name = self.task.phases[segment.phase].name
+        abort_spec = self.task.abort
+        if obs.tilt > abort_spec.tilt_above:
+            self._abort(obs.time, phase_name, f"pelvis tilt {obs.tilt:.2f} rad exceeds "
+                                              f"{abort_spec.tilt_above:.2f} rad")
+        elif obs.tracking_error > abort_spec.tracking_error_above:
+            self._abort(obs.time, phase_name, f"pelvis tracking error {obs.tracking_error:.3f} m "
+                                              f"exceeds {abort_spec.tracking_error_above:.3f} m")
+        elif segment.kind == "hold":
+            if self.local_time(obs.time) >= segment.duration:
+                self._advance(obs.time)
+        else:
+            assert transition is not None and limits is not None
+            elapsed = self.local_time(obs.time)
+            if elapsed >= segment.duration:
+                ok = obs.tracking_error <= limits.tracking_error_below and all(
+                    obs.foot_forces.get(foot, 0.0) >= value
+                    for foot, value in limits.force_above.items())
+                if not ok:
+                    self.done_since = None
+                elif self.done_since is None:
+                    self.done_since = obs.time
+                if self.done_since is not None and obs.time - self.done_since >= limits.settle:
+                    self._advance(obs.time)
+                elif elapsed >= transition.timeout:
+                    missing = [f"{foot} carries {obs.foot_forces.get(foot, 0.0):.0f} N < {v:.0f} N"
+                               for foot, v in limits.force_above.items()
+                               if obs.foot_forces.get(foot, 0.0) < v]
+                    if obs.tracking_error > limits.tracking_error_below:
+                        missing.append(f"tracking error {obs.tracking_error:.3f} m")
+                    self._abort(obs.time, phase_name,
+                                f"transition to '{transition.to}' timed out after "
+                                f"{transition.timeout:.0f} s ({'; '.join(missing)})")
+        return self.events[before:]
+
+    def _advance(self, time: float) -> None:
+        segment = self.segment
+        self.done_since = None
+        if self.index + 1 >= len(self.segments):
+            self.finished = True
+            self.events.append(PhaseEvent(time, self.task.phases[segment.phase].name, "exit",
+                                          "behaviour complete"))
+            return
+        self.index += 1
+        self.start = time
+        if segment.kind == "transition":
+            self.events.append(PhaseEvent(time, self.task.phases[segment.phase].name, "exit"))
+            self._enter(time, self.segment.phase)
+
+    def _abort(self, time: float, phase: str, reason: str) -> None:
+        self.aborted = reason
+        self.events.append(PhaseEvent(time, phase, "abort", reason))

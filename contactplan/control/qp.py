@@ -1,0 +1,192 @@
+"""Online pose optimization (the paper's Eqs. 6-7) on PlaCo's KinematicsSolver.
+
+Every tick solves  min sum_i w_i ||J_i qdot - kp (x_d - x) - kd (xdot_d - xdot)||^2
++ w_d ||B qdot||^2  subject to joint limits, then integrates q += qdot dT. PlaCo solves for a
+displacement dq = qdot dT, so each task is given the target x + dT (kp e + kd edot): its
+error is then exactly dT times Eq. 6's velocity target, and the regularization keeps its
+weight (the whole objective is scaled by dT^2). The floating base of the internal model is
+reset from the state estimator each tick, so x and xdot are feedback, not open-loop.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import pinocchio as pin
+import placo
+
+from contactplan.model.robot import RobotModel, rotation_from_quat
+from contactplan.spec.task import ControllerSpec, TaskGainSpec
+
+
+@dataclass
+class PointTarget:
+    """Desired world position (and velocity) of a frame; orientation for feet."""
+
+    position: np.ndarray
+    velocity: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    rotation: np.ndarray | None = None  # desired world rotation (frame tasks)
+    gains: str = "hand_position"  # which Table I row
+
+
+@dataclass
+class Reference:
+    """Everything the controller tracks at one instant."""
+
+    joints: np.ndarray
+    joint_velocities: np.ndarray
+    pelvis: np.ndarray
+    pelvis_velocity: np.ndarray
+    com: np.ndarray
+    com_velocity: np.ndarray
+    torso_rotation: np.ndarray
+    points: dict[str, PointTarget]  # URDF frame -> target
+    torques: np.ndarray  # static joint torques tau_d (feed-forward)
+
+
+class OnlinePoseOptimizer:
+    """The 1 kHz QP of the controller, on the robot's PlaCo wrapper."""
+
+    def __init__(self, robot: RobotModel, spec: ControllerSpec) -> None:
+        self.robot = robot
+        self.spec = spec
+        self.dt = spec.dt
+        self.wrapper = robot.wrapper
+        self.solver = placo.KinematicsSolver(self.wrapper)
+        self.solver.mask_fbase(False)
+        self.solver.enable_joint_limits(True)
+        self.solver.enable_velocity_limits(False)
+        self.solver.dt = self.dt
+        g = spec.tasks
+        self.joints_task = self.solver.add_joints_task()
+        self.joints_task.configure("joints", "soft", g.joints.weight)
+        self.hold_task = self.solver.add_joints_task()  # w_d ||B qdot||^2
+        self.hold_task.configure("regularization", "soft", spec.regularization)
+        self.pelvis_task = self.solver.add_position_task(robot.spec.base_link if robot.spec
+                                                         else "pelvis", np.zeros(3))
+        self.pelvis_task.configure("pelvis", "soft", g.pelvis_position.weight)
+        self.com_task = self.solver.add_com_task(np.zeros(3))
+        self.com_task.configure("com", "soft", g.com_position.weight)
+        torso = robot.spec.torso_link if robot.spec else "torso"
+        self.torso_task = self.solver.add_orientation_task(torso, np.eye(3))
+        self.torso_task.configure("torso", "soft", g.torso_orientation.weight)
+        self.torso_frame = torso
+        self.point_tasks: dict[str, tuple[placo.PositionTask, placo.OrientationTask | None]] = {}
+        self.q = robot.neutral()
+        self.qdot = np.zeros(robot.nv)
+        self.fallbacks = 0
+
+    def reset(self, q: np.ndarray) -> None:
+        self.q = q.copy()
+        self.qdot = np.zeros(self.robot.nv)
+
+    def _gains(self, name: str) -> TaskGainSpec:
+        return getattr(self.spec.tasks, name)
+
+    def _point_task(self, frame: str, target: PointTarget):
+        if frame not in self.point_tasks:
+            position = self.solver.add_position_task(frame, target.position)
+            orientation = None
+            self.point_tasks[frame] = (position, orientation)
+        position, orientation = self.point_tasks[frame]
+        if target.rotation is not None and orientation is None:
+            orientation = self.solver.add_orientation_task(frame, target.rotation)
+            self.point_tasks[frame] = (position, orientation)
+        return position, orientation
+
+    def _set_active(self, reference: Reference) -> None:
+        """Enable the tasks of the reference's points, disable the others (weight 0)."""
+        for frame, (position, orientation) in self.point_tasks.items():
+            if frame not in reference.points:
+                position.configure(frame, "soft", 0.0)
+                if orientation is not None:
+                    orientation.configure(frame + "_orientation", "soft", 0.0)
+
+    def step(self, reference: Reference, base_position: np.ndarray,
+             base_orientation_xyzw: np.ndarray, base_velocity: np.ndarray,
+             base_angular_velocity_local: np.ndarray,
+             support: set[str] = frozenset()) -> tuple[np.ndarray, np.ndarray]:
+        """One tick: returns the desired joint positions and velocities (theta_d, thetadot_d).
+
+        Points whose frames are in `support` carry the robot: their tasks become equality
+        constraints, so the base can only move by joint motions that keep them in place (a
+        weighted stance foot would let a swing-foot task drag the body). If that QP is
+        infeasible (e.g. against a joint limit) the tick falls back to all-soft tasks.
+        """
+        dt = self.dt
+        q = self.q
+        q[:3] = base_position
+        q[3:7] = base_orientation_xyzw
+        rot = rotation_from_quat(base_orientation_xyzw)
+        v = self.qdot.copy()
+        v[:3] = rot.T @ base_velocity
+        v[3:6] = base_angular_velocity_local
+        robot = self.robot
+        robot.update(q)
+        self.wrapper.state.q = q
+        self.wrapper.update_kinematics()
+
+        def target(gain: TaskGainSpec, x: np.ndarray, xd: np.ndarray, xdot: np.ndarray,
+                   xdot_d: np.ndarray) -> np.ndarray:
+            return x + dt * (gain.kp * (xd - x) + gain.kd * (xdot_d - xdot))
+
+        g = self.spec.tasks
+        # joints
+        theta = q[7:]
+        self.joints_task.set_joints(dict(zip(robot.joint_names, target(
+            g.joints, theta, reference.joints, v[6:], reference.joint_velocities), strict=True)))
+        self.hold_task.set_joints(dict(zip(robot.joint_names, theta, strict=True)))
+        # pelvis
+        base_frame = robot.spec.base_link if robot.spec else "pelvis"
+        jac = robot.jacobian(base_frame)
+        self.pelvis_task.target_world = target(g.pelvis_position, q[:3], reference.pelvis,
+                                               jac[:3] @ v, reference.pelvis_velocity)
+        # CoM
+        com = robot.com()
+        self.com_task.target_world = target(g.com_position, com, reference.com,
+                                            robot.com_jacobian() @ v, reference.com_velocity)
+        # torso orientation: rotate by dt (kp log(R_d R^T) - kd omega)
+        gain = g.torso_orientation
+        r_now = robot.rotation(self.torso_frame)
+        omega = robot.jacobian(self.torso_frame)[3:] @ v
+        rate = gain.kp * pin.log3(reference.torso_rotation @ r_now.T) - gain.kd * omega
+        self.torso_task.R_world_frame = pin.exp3(dt * rate) @ r_now
+        # contact and swing points
+        self._set_active(reference)
+        for frame, point in reference.points.items():
+            position, orientation = self._point_task(frame, point)
+            gain = self._gains("foot_position" if point.rotation is not None else point.gains)
+            jac = robot.jacobian(frame)
+            x = robot.position(frame)
+            position.target_world = target(gain, x, point.position, jac[:3] @ v, point.velocity)
+            priority = "hard" if frame in support else "soft"
+            position.configure(frame, priority, gain.weight)
+            if orientation is not None:
+                if point.rotation is not None:
+                    r_now = robot.rotation(frame)
+                    rate = gain.kp * pin.log3(point.rotation @ r_now.T) - gain.kd * (jac[3:] @ v)
+                    orientation.R_world_frame = pin.exp3(dt * rate) @ r_now
+                    orientation.configure(frame + "_orientation", priority, gain.weight)
+                else:
+                    orientation.configure(frame + "_orientation", "soft", 0.0)
+        try:
+            self.solver.solve(True)
+        except RuntimeError:
+            self.fallbacks += 1
+            for frame in support:
+                if frame in self.point_tasks and frame in reference.points:
+                    position, orientation = self.point_tasks[frame]
+                    weight = self._gains("foot_position" if reference.points[frame].rotation
+                                         is not None else reference.points[frame].gains).weight
+                    position.configure(frame, "soft", weight)
+                    if orientation is not None and reference.points[frame].rotation is not None:
+                        orientation.configure(frame + "_orientation", "soft", weight)
+            self.wrapper.state.q = q
+            self.wrapper.update_kinematics()
+            self.solver.solve(True)
+        q_new = np.asarray(self.wrapper.state.q).copy()
+        dq = robot.difference(q, q_new)
+        self.qdot = dq / dt
+        self.q = q_new
+        return q_new[7:].copy(), self.qdot[6:].copy()

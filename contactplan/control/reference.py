@@ -1,0 +1,401 @@
+"""Desired motion between planned poses: what the online QP tracks at each instant.
+
+A plan gives one static pose per phase. Between two phases the whole body blends from one
+pose to the next (min-jerk) while the task's transition motions shape the paths of single
+points: a swing lifts a foot over an arc and puts it down softly, a foot rotation pivots a
+loaded foot on its toe, a release takes a contact away along its normal. The support set
+(which contacts carry the robot) follows the same timeline; it decides the static torques.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import pinocchio as pin
+
+from contactplan.control.motions import blend, pivot, slerp, swing_path
+from contactplan.control.qp import PointTarget, Reference
+from contactplan.model.robot import RobotModel
+from contactplan.spec.task import (
+    MoveMotion,
+    ReleaseMotion,
+    RotateFootMotion,
+    SwingMotion,
+    TaskSpec,
+    TransitionSpec,
+)
+
+TOUCHDOWN_TIME = 0.8  # s of guarded descent (and compliant-ankle settling) after a swing
+SEARCH_DEPTH = 0.03  # m a landing foot may descend below its planned location to find contact
+TOUCH_FORCE_SHARE = 0.05  # share of the robot's weight that makes a foot count as landed
+
+
+@dataclass
+class PlannedContact:
+    """A contact of a planned pose, as the controller needs it."""
+
+    name: str
+    kind: str
+    frame: str  # point frame, or sole frame (planar)
+    normal: np.ndarray
+    points: list[dict[str, Any]]  # plan.json contact records (force points)
+
+
+@dataclass
+class PlannedPose:
+    """One phase of the chosen sequence, with forward kinematics precomputed."""
+
+    name: str
+    q: np.ndarray
+    torques: np.ndarray
+    contacts: dict[str, PlannedContact]
+    com: np.ndarray
+    torso_rotation: np.ndarray
+    frames: dict[str, tuple[np.ndarray, np.ndarray]] = field(default_factory=dict)
+
+
+@dataclass
+class Window:
+    motion: Any
+    start: float
+    end: float
+
+
+@dataclass
+class Segment:
+    """A hold of phase k, or the transition from phase k to k+1."""
+
+    kind: str  # "hold" or "transition"
+    phase: int
+    duration: float
+    windows: list[Window] = field(default_factory=list)
+    keyframes: list[tuple[float, str]] = field(default_factory=list)  # (time, "a"|"support"|"b")
+    transition: TransitionSpec | None = None
+    moving: list[str] = field(default_factory=list)  # contacts lifted by swings or releases
+
+    @property
+    def body(self) -> tuple[float, float]:
+        """The last body move (towards the next phase's pose)."""
+        return self.keyframes[-2][0], self.keyframes[-1][0]
+
+
+def _planned_pose(record: dict[str, Any], name: str, kinds: dict[str, str], robot: RobotModel,
+                  frames: set[str]) -> PlannedPose:
+    torso = robot.spec.torso_link if robot.spec else "torso"
+    q = np.asarray(record["q"])
+    robot.update(q)
+    contacts: dict[str, PlannedContact] = {}
+    for point in record["contacts"]:
+        contact_name = point["contact"]
+        kind = kinds[contact_name]
+        contact = contacts.setdefault(contact_name, PlannedContact(
+            contact_name, kind, _frame(robot, contact_name, kind), np.asarray(point["normal"]),
+            []))
+        contact.points.append(point)
+    return PlannedPose(
+        name=name, q=q,
+        torques=np.array([record["torques"][n] for n in robot.joint_names]),
+        contacts=contacts, com=robot.com(), torso_rotation=robot.rotation(torso),
+        frames={f: (robot.position(f), robot.rotation(f)) for f in frames},
+    )
+
+
+def planned_poses(plan: dict[str, Any], robot: RobotModel, task: TaskSpec
+                  ) -> tuple[list[PlannedPose], list[PlannedPose | None]]:
+    """The chosen sequence of a plan document and its transitions' support poses, with
+    forward kinematics of every contact frame precomputed."""
+    by_id = {c["id"]: c for phase in plan["phases"] for c in phase["candidates"]}
+    if robot.joint_names != plan["joint_names"]:
+        raise ValueError("the plan was made for another joint order (another robot model?)")
+    frames = {_frame(robot, c.point, c.kind) for phase in task.phases for c in phase.contacts}
+    poses = []
+    for phase, node in zip(task.phases, plan["sequence"], strict=True):
+        kinds = {c.point: c.kind for c in phase.contacts}
+        poses.append(_planned_pose(by_id[node], phase.name, kinds, robot, frames))
+    supports: list[PlannedPose | None] = []
+    transitions = plan.get("transitions", [])
+    for k, phase in enumerate(task.phases[:-1]):
+        record = transitions[k]["support_pose"] if k < len(transitions) else None
+        if record is None or not record["feasible"]:
+            supports.append(None)
+            continue
+        kinds = {c.point: c.kind for c in phase.contacts}
+        supports.append(_planned_pose(record, phase.name + "/support", kinds, robot, frames))
+    return poses, supports
+
+
+def _frame(robot: RobotModel, point: str, kind: str) -> str:
+    if kind == "planar" and robot.spec is not None:
+        return robot.spec.feet[point].sole
+    return robot.frame_of(point)
+
+
+def segments(task: TaskSpec, has_support: list[bool]) -> list[Segment]:
+    """The timeline skeleton: hold, transition, hold, ..., hold.
+
+    A transition that lifts contacts first moves the body onto its planned support pose
+    (`shift`), holds it while the motions run, then moves to the next phase's pose.
+    """
+    transitions = {t.from_: t for t in task.transitions}
+    out: list[Segment] = []
+    for k, phase in enumerate(task.phases):
+        out.append(Segment("hold", k, phase.hold))
+        if k + 1 == len(task.phases):
+            break
+        transition = transitions.get(phase.name) or TransitionSpec.model_validate(
+            {"from": phase.name, "to": task.phases[k + 1].name})
+        support = has_support[k]
+        t = transition.shift if support else 0.0
+        keyframes: list[tuple[float, str]] = [(0.0, "a")] + ([(t, "support")] if support else [])
+        windows = []
+        moving = []
+        for motion in transition.motions:
+            windows.append(Window(motion, t, t + motion.duration))
+            t += motion.duration
+            if isinstance(motion, MoveMotion):
+                keyframes.append((t, "b"))
+                continue
+            if isinstance(motion, SwingMotion):
+                moving.append(motion.swing)
+                t += TOUCHDOWN_TIME
+            if isinstance(motion, ReleaseMotion):
+                moving.append(motion.release)
+            if support:
+                keyframes.append((t, "support"))
+        if keyframes[-1][1] != "b":
+            if support:
+                t += transition.final_move
+                keyframes.append((t, "b"))
+            else:
+                keyframes = [(0.0, "a"), (t, "b")]
+        out.append(Segment("transition", k, t, windows, keyframes, transition, moving))
+    return out
+
+
+class ReferenceGenerator:
+    """Desired pose, point targets and support set at (segment, time in segment)."""
+
+    def __init__(self, robot: RobotModel, poses: list[PlannedPose],
+                 supports: list[PlannedPose | None], task: TaskSpec) -> None:
+        self.robot = robot
+        self.poses = poses
+        self.supports = supports
+        self.task = task
+        self.feet = set(robot.spec.feet) if robot.spec else set()
+        # where contacts really are, relative to the plan: found by guarded touchdowns
+        self.offsets: dict[str, np.ndarray] = {}
+        self.foot_forces: dict[str, float] = {}  # measured upward force per foot, set per tick
+        self.touch_force = TOUCH_FORCE_SHARE * robot.mass * 9.81
+        self._landed: dict[tuple[int, str], np.ndarray] = {}
+
+    def _keyframe_pose(self, segment: Segment, label: str) -> PlannedPose:
+        if label == "a":
+            return self.poses[segment.phase]
+        if label == "b":
+            return self.poses[segment.phase + 1]
+        support = self.supports[segment.phase]
+        assert support is not None
+        return support
+
+    def _interval(self, segment: Segment, t: float) -> tuple[PlannedPose, PlannedPose, float,
+                                                               float]:
+        """The keyframe poses around t, the time into that interval and its length."""
+        keys = segment.keyframes
+        for (t0, la), (t1, lb) in zip(keys, keys[1:], strict=False):
+            if t < t1 or (t1, lb) == keys[-1]:
+                return (self._keyframe_pose(segment, la), self._keyframe_pose(segment, lb),
+                        min(max(t - t0, 0.0), t1 - t0), t1 - t0)
+        raise AssertionError("keyframes cover the segment")
+
+    def _body(self, segment: Segment, t: float) -> tuple[np.ndarray, ...]:
+        a, b, local, duration = self._interval(segment, t)
+        joints, joint_rate = blend(a.q[7:], b.q[7:], local, duration)
+        pelvis, pelvis_rate = blend(a.q[:3], b.q[:3], local, duration)
+        com, com_rate = blend(a.com, b.com, local, duration)
+        torso = slerp(a.torso_rotation, b.torso_rotation, local, duration)
+        torques, _ = blend(a.torques, b.torques, local, duration)
+        return joints, joint_rate, pelvis, pelvis_rate, com, com_rate, torso, torques
+
+    def hold(self, k: int) -> tuple[Reference, list[str], set[str]]:
+        pose = self.poses[k]
+        points = {c.frame: self._target(pose, c.frame, c.kind) for c in pose.contacts.values()}
+        z = np.zeros_like(pose.q[7:])
+        self._shift(points)
+        ref = Reference(pose.q[7:].copy(), z, pose.q[:3].copy(), np.zeros(3), pose.com.copy(),
+                        np.zeros(3), pose.torso_rotation, points, pose.torques.copy())
+        return ref, list(pose.contacts), set()
+
+    def _target(self, pose: PlannedPose, frame: str, kind: str) -> PointTarget:
+        position, rotation = pose.frames[frame]
+        if kind == "planar":
+            return PointTarget(position.copy(), rotation=rotation.copy(), gains="foot_position")
+        return PointTarget(position.copy(), gains="hand_position")
+
+    def transition(self, segment: Segment, t: float) -> tuple[Reference, list[str], set[str]]:
+        """Reference, support contacts (names) and compliant feet at time t of a transition."""
+        a, b = self.poses[segment.phase], self.poses[segment.phase + 1]
+        joints, joint_rate, pelvis, pelvis_rate, com, com_rate, torso, torques = self._body(
+            segment, t)
+        names = list(dict.fromkeys(list(a.contacts) + list(b.contacts)))
+        motion_of: dict[str, Window] = {}
+        for w in segment.windows:
+            name = getattr(w.motion, "swing", None) or getattr(w.motion, "release", None) or \
+                getattr(w.motion, "rotate_foot", None)
+            if name is not None:
+                motion_of[name] = w
+        points: dict[str, PointTarget] = {}
+        support: list[str] = []
+        compliant: set[str] = set()
+        body_started = t >= segment.body[0]
+        body_done = t >= segment.body[1]
+        for name in names:
+            contact = a.contacts.get(name) or b.contacts[name]
+            frame, kind = contact.frame, contact.kind
+            window = motion_of.get(name)
+            pa, ra = a.frames[frame]
+            pb, rb = b.frames[frame]
+            if window is not None and isinstance(window.motion, SwingMotion):
+                target, landed, soft = self._swing(segment, window, a, b, contact, t)
+                points[frame] = target
+                if landed:
+                    support.append(name)
+                if soft:
+                    compliant.add(name)
+            elif window is not None and isinstance(window.motion, ReleaseMotion):
+                if t < window.start:
+                    points[frame] = self._target(a, frame, kind)
+                    support.append(name)
+                elif t < window.end:
+                    offset, rate = blend(np.zeros(3), window.motion.retreat * contact.normal,
+                                         t - window.start, window.end - window.start)
+                    points[frame] = PointTarget(pa + offset, rate, gains="hand_position")
+            elif window is not None and isinstance(window.motion, RotateFootMotion):
+                points[frame] = self._rotate(window, a, b, contact, t)
+                support.append(name)
+            elif name in a.contacts and name in b.contacts:
+                ka, kb, local, duration = self._interval(segment, t)
+                (qa, wa), (qb, wb) = ka.frames[frame], kb.frames[frame]
+                position, rate = blend(qa, qb, local, duration)
+                rotation = slerp(wa, wb, local, duration) if kind == "planar" else None
+                points[frame] = PointTarget(position, rate, rotation,
+                                            "foot_position" if kind == "planar" else
+                                            "hand_position")
+                support.append(name)
+            elif name in a.contacts:  # dropped without a release motion: follows the body
+                if not body_started:
+                    points[frame] = self._target(a, frame, kind)
+                if not body_done:
+                    support.append(name)
+            else:  # a new contact: approach its planned location with the body
+                local = min(max(t - segment.body[0], 0.0), segment.body[1] - segment.body[0])
+                duration = segment.body[1] - segment.body[0]
+                position, rate = blend(pa, pb, local, duration)
+                rotation = slerp(ra, rb, local, duration) if kind == "planar" else None
+                points[frame] = PointTarget(position, rate, rotation,
+                                            "foot_position" if kind == "planar" else
+                                            "hand_position")
+                if body_done:
+                    support.append(name)
+        swinging = {w.motion.swing for w in segment.windows if isinstance(w.motion, SwingMotion)}
+        self._shift(points, skip={a.contacts.get(n, b.contacts.get(n)).frame for n in swinging
+                                  if n in a.contacts or n in b.contacts})
+        ref = Reference(joints, joint_rate, pelvis, pelvis_rate, com, com_rate, torso, points,
+                        torques)
+        return ref, support, compliant
+
+    def _shift(self, points: dict[str, PointTarget], skip: set[str] = frozenset()) -> None:
+        """Move targets by the offsets found at touchdown (the contact is where it landed)."""
+        for frame, offset in self.offsets.items():
+            if frame in points and frame not in skip:
+                points[frame].position = points[frame].position + offset
+
+    def _swing(self, segment: Segment, window: Window, a: PlannedPose, b: PlannedPose,
+               contact: PlannedContact, t: float) -> tuple[PointTarget, bool, bool]:
+        motion: SwingMotion = window.motion
+        frame = contact.frame
+        pa, ra = a.frames[frame]
+        pb, rb = b.frames[frame]
+        planar = contact.kind == "planar"
+        gains = "foot_position" if planar else "hand_position"
+        normal_a = a.contacts[contact.name].normal if contact.name in a.contacts else \
+            np.array([0.0, 0.0, 1.0])
+        normal_b = b.contacts[contact.name].normal if contact.name in b.contacts else normal_a
+        pa = pa + self.offsets.get(frame, np.zeros(3)) if (segment.phase, frame) not in \
+            self._landed else pa
+        if t < window.start:
+            # with a support pose the body leaves this contact unloaded before it lifts
+            loaded = contact.name in a.contacts and self.supports[segment.phase] is None
+            return PointTarget(pa.copy(), rotation=ra if planar else None, gains=gains), \
+                loaded, False
+        duration = window.end - window.start
+        local = t - window.start
+        if local >= duration and contact.name in self.feet:
+            pb = self._touchdown(segment, frame, contact.name, pb, normal_b,
+                                 (local - duration) / TOUCHDOWN_TIME)
+        if local < duration:
+            position, rate = swing_path(pa, pb, normal_a, normal_b, motion.lift, motion.clearance,
+                                        local, duration)
+            rotation = None
+            if planar:
+                rotation = slerp(ra, rb, local, duration)
+                if motion.touchdown == "soft":
+                    # toe up through the second half of the swing, about the foot's y axis
+                    s = min(max((local / duration - 0.5) * 2, 0.0), 1.0)
+                    lateral = rotation[:, 1]
+                    rotation = pin.exp3(-motion.toe_up * s * lateral) @ rotation
+            return PointTarget(position, rate, rotation, gains), False, False
+        landed = (segment.phase, frame) in self._landed or contact.name not in self.feet
+        if planar and motion.touchdown == "soft":
+            # land heel first, then let the compliant ankle lay the sole flat
+            settle = min((local - duration) / TOUCHDOWN_TIME, 1.0)
+            lateral = rb[:, 1]
+            rotation = pin.exp3(-motion.toe_up * (1.0 - settle) * lateral) @ rb
+            return PointTarget(pb.copy(), rotation=rotation, gains=gains), landed, settle < 1.0
+        return PointTarget(pb.copy(), rotation=rb if planar else None, gains=gains), landed, False
+
+    def _touchdown(self, segment: Segment, frame: str, foot: str, planned: np.ndarray,
+                   normal: np.ndarray, progress: float) -> np.ndarray:
+        """Guarded descent: lower the foot along the normal until its sensor feels the ground."""
+        key = (segment.phase, frame)
+        if key in self._landed:
+            return self._landed[key]
+        target = planned - min(max(progress, 0.0), 1.0) * SEARCH_DEPTH * normal
+        if self.foot_forces.get(foot, 0.0) >= self.touch_force or progress >= 1.0:
+            self._landed[key] = target
+            self.offsets[frame] = target - planned
+        return target
+
+    def _rotate(self, window: Window, a: PlannedPose, b: PlannedPose, contact: PlannedContact,
+                t: float) -> PointTarget:
+        """Toe down (heel up), turn about the toe to the next yaw, toe up (heel down)."""
+        motion: RotateFootMotion = window.motion
+        frame = contact.frame
+        pa, ra = a.frames[frame]
+        _, rb = b.frames[frame]
+        robot = self.robot
+        toe = robot.spec.feet[contact.name].toe if robot.spec else frame
+        toe_a = a.frames.get(toe, (None,))[0]
+        if toe_a is None:
+            robot.update(a.q)
+            toe_a = robot.position(toe)
+            a.frames[toe] = (toe_a, robot.rotation(toe))
+        third = (window.end - window.start) / 3
+        local = min(max(t - window.start, 0.0), 3 * third)
+        lateral = ra[:, 1]
+        heel_angle = np.arcsin(min(motion.heel_lift / 0.26, 0.9))  # ~sole length
+        if local < third:
+            angle, _ = blend(np.zeros(1), np.array([heel_angle]), local, third)
+            rotation = pin.exp3(angle[0] * lateral) @ ra
+            yaw_rotation = ra
+        elif local < 2 * third:
+            yaw_rotation = slerp(ra, rb, local - third, third)
+            rotation = pin.exp3(heel_angle * yaw_rotation[:, 1]) @ yaw_rotation
+        else:
+            angle, _ = blend(np.array([heel_angle]), np.zeros(1), local - 2 * third, third)
+            yaw_rotation = rb
+            rotation = pin.exp3(angle[0] * rb[:, 1]) @ rb
+        del yaw_rotation
+        position = pivot(pa, ra, toe_a, rotation)
+        return PointTarget(position, rotation=rotation, gains="foot_position")

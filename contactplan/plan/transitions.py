@@ -1,0 +1,94 @@
+"""Support poses for transitions: where the body must be before a contact leaves.
+
+A phase's pose is balanced on all of its contacts; a swing or a release takes one away. So
+for every transition that lifts a contact, the planner solves one more pose: the contacts of
+the phase it leaves (at the locations the chosen sequence uses) without the moving ones,
+starting from the chosen pose, with a minimum normal force on every remaining force point so
+the centre of mass keeps a margin inside the support instead of sitting on its edge.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any
+
+import numpy as np
+
+from contactplan.plan.candidates import CandidateDescriptor
+from contactplan.plan.evaluate import Context, build_problem, judge
+from contactplan.plan.posture import pose_cost_terms
+from contactplan.spec.task import ReleaseMotion, SwingMotion
+
+SUPPORT_MARGIN = 0.08  # share of the robot's weight each remaining force point must carry
+
+
+def moving_points(transition: Any) -> list[str]:
+    """Contacts a transition lifts off (swings and releases)."""
+    names = []
+    for motion in transition.motions:
+        if isinstance(motion, SwingMotion):
+            names.append(motion.swing)
+        elif isinstance(motion, ReleaseMotion):
+            names.append(motion.release)
+    return names
+
+
+def support_pose(ctx: Context, descriptor: CandidateDescriptor, q_start: list[float],
+                 moving: list[str]) -> dict[str, Any]:
+    """The pose balanced on the phase's contacts minus `moving`, as a plan record."""
+    problem = build_problem(ctx, descriptor, {})
+    remaining = [c for c in problem.contacts if c.name not in moving]
+    points = sum(len(c.force_frames) for c in remaining)
+    weight = ctx.robot.mass * 9.81
+    margin = min(SUPPORT_MARGIN * weight, 0.5 * weight / max(points, 1))
+    contacts = []
+    for c in remaining:
+        # planar contacts keep the margin on each corner; point contacts need not push
+        floor = margin if c.kind == "planar" else c.force_min
+        contacts.append(dataclasses.replace(c, force_min=min(floor, c.force_max)))
+    problem = dataclasses.replace(problem, contacts=contacts,
+                                  candidate_id=f"{problem.candidate_id}/support")
+    q0 = np.asarray(q_start)
+    problem = dataclasses.replace(problem, q_nominal=q0)
+    result = ctx.optimizer.solve(problem, q0=q0)
+    verdict = judge(ctx, problem, result.q)
+    if verdict["violations"]:
+        # retry without the margin: a feasible pose on the support's edge beats none
+        problem = dataclasses.replace(
+            problem, contacts=[dataclasses.replace(c, force_min=0.0) for c in remaining])
+        result = ctx.optimizer.solve(problem, q0=result.q)
+        verdict = judge(ctx, problem, result.q)
+    solution = verdict["solution"]
+    terms = pose_cost_terms(ctx.optimizer, problem, result.q, solution.forces)
+    robot = ctx.robot
+    robot.update(result.q)
+    records = []
+    k = 0
+    for c in problem.contacts:
+        for frame in c.force_frames:
+            normal = c.surface.normal
+            position = robot.position(frame)
+            target = c.position if (c.kind == "point" and c.position is not None) else (
+                position - normal * float(normal @ (position - c.surface.origin)))
+            records.append({
+                "contact": c.name, "frame": frame, "surface": c.surface.name,
+                "target": target.tolist(), "normal": normal.tolist(),
+                "tangents": [c.surface.u_axis.tolist(), c.surface.v_axis.tolist()],
+                "mu": c.mu, "force_min": c.force_min, "force_max": c.force_max,
+                "force": solution.forces[k].tolist(),
+            })
+            k += 1
+    return {
+        "id": problem.candidate_id,
+        "q": result.q.tolist(),
+        "pose_cost": float(sum(terms.values())),
+        "feasible": not verdict["violations"],
+        "contacts": records,
+        "torques": dict(zip(robot.joint_names, map(float, solution.torques), strict=True)),
+        "torque_ratio": float(solution.ratio),
+        "violations": verdict["violations"],
+        "without": moving,
+        "contact_error": float(max(verdict["errors"], default=0.0)),
+        "equilibrium_residual": float(solution.residual),
+        "penetration": float(verdict["penetration"]),
+    }

@@ -1,0 +1,202 @@
+"""Execute a planned task on the PyBullet emulator, log everything, judge success.
+
+This is where the emulator, the controller and the log meet: the controller sees only the
+`Hardware` interface; ground truth goes to the log and to the success check, never back.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from contactplan.control.executor import ExecutionResult, Executor, TickRecord
+from contactplan.control.inputs import OperatorInputs
+from contactplan.control.reference import planned_poses
+from contactplan.emulator.emulator import Emulator, Truth
+from contactplan.log.writer import RunLogger
+from contactplan.model.robot import RobotModel
+from contactplan.spec.project import LoadedTask
+
+TF_PERIOD = 20  # ticks: /tf at 50 Hz
+CONTACT_PERIOD = 10  # ticks: /contacts/truth at 100 Hz
+
+
+@dataclass
+class RunSummary:
+    success: bool
+    reason: str
+    phases_entered: list[str]
+    phase_durations: dict[str, float]
+    pelvis_tracking_rms: float
+    estimator_rms: float
+    estimator_max: float
+    sim_time_s: float
+    wall_time_s: float
+    real_time_factor: float
+    final_contacts: list[dict[str, Any]] = field(default_factory=list)
+    torque_clip_ratio: float = 0.0
+
+    def as_dict(self) -> dict[str, Any]:
+        return dict(self.__dict__)
+
+
+class _Recorder:
+    """Logs every tick (controller side) plus ground truth from the emulator."""
+
+    def __init__(self, logger: RunLogger, emulator: Emulator, joint_names: list[str],
+                 effort: np.ndarray) -> None:
+        self.log = logger
+        self.emulator = emulator
+        self.names = joint_names
+        self.effort = effort
+        self.ticks = 0
+        self.truth_errors: list[float] = []
+        self.estimate_errors: list[float] = []
+        self.last_truth: Truth | None = None
+
+    def __call__(self, r: TickRecord) -> None:
+        log, t = self.log, r.time
+        truth = self.emulator.truth()
+        self.last_truth = truth
+        log.log("/truth/base", t, {"position": truth.position, "orientation": truth.orientation,
+                                    "linear_velocity": truth.linear_velocity,
+                                    "angular_velocity": truth.angular_velocity})
+        e = r.estimate
+        log.log("/estimate/base", t, {"position": e.position, "linear_velocity": e.velocity,
+                                       "reference_point": e.reference_position,
+                                       "reference_name": e.reference_point,
+                                       "orientation": e.orientation})
+        log.log("/desired/base", t, {"position": r.reference.pelvis,
+                                      "linear_velocity": r.reference.pelvis_velocity})
+        s = r.sensors
+        log.log("/joint_states", t, {"name": self.names, "position": s.q, "velocity": s.dq,
+                                      "effort": s.tau})
+        log.log("/joint_commands", t, {"name": self.names, "position": r.theta_d,
+                                        "velocity": r.thetadot_d, "effort": r.command})
+        sensors = []
+        for foot, wrench in s.foot_wrench.items():
+            sensors.append({"name": foot, "upward_force": float(wrench[2]),
+                            "force": wrench[:3], "torque": wrench[3:]})
+        log.log("/sensors/foot_ft", t, {"sensors": sensors})
+        for event in r.events:
+            log.phase(event.time, event.phase, event.event, event.reason)
+        if self.ticks % CONTACT_PERIOD == 0:
+            log.log("/contacts/truth", t, {"contacts": [
+                {"link": c.link, "body": c.body, "normal_force": c.normal_force,
+                 "position": c.position, "points": c.points} for c in truth.contacts]})
+        if self.ticks % TF_PERIOD == 0:
+            poses = self.emulator.link_poses()
+            frames = [("world", name, pose[0], pose[1]) for name, pose in poses.items()]
+            log.log_tf(t, frames)
+        self.truth_errors.append(float(np.linalg.norm(r.reference.pelvis - truth.position)))
+        self.estimate_errors.append(float(np.linalg.norm(e.position - truth.position)))
+        self.ticks += 1
+
+
+def _phase_durations(result: ExecutionResult) -> dict[str, float]:
+    starts: dict[str, float] = {}
+    durations: dict[str, float] = {}
+    for event in result.events:
+        if event.event == "enter":
+            starts[event.phase] = event.time
+        elif event.phase in starts:
+            durations[event.phase] = event.time - starts[event.phase]
+    for phase, start in starts.items():
+        durations.setdefault(phase, result.sim_time - start)
+    return durations
+
+
+def judge_success(loaded: LoadedTask, truth: Truth, result: ExecutionResult,
+                  tracking_rms: float, robot: RobotModel) -> tuple[bool, str]:
+    """The task's success criteria, on ground truth at the end of the run."""
+    task = loaded.task
+    success = task.success
+    if result.aborted:
+        return False, f"aborted: {result.aborted}"
+    if result.phases_entered != [p.name for p in task.phases]:
+        return False, f"entered phases {result.phases_entered}, not all in order"
+    assert robot.spec is not None
+    surfaces = {f"{b.name}": b for b in loaded.environment.bodies}
+    touching: dict[str, set[str]] = {}
+    for c in truth.contacts:
+        if c.normal_force > 1.0:
+            touching.setdefault(c.link, set()).add(c.body)
+    expected_links = {}
+    for name, surface in success.final_contacts.items():
+        link = robot.spec.feet[name].link if name in robot.spec.feet else name
+        body = surface.split(".")[0]
+        expected_links[link] = body
+        if body not in touching.get(link, set()):
+            return False, f"{name} does not rest on {surface} at the end"
+    if success.only_final_contacts:
+        for link, bodies in touching.items():
+            extra = bodies - ({expected_links[link]} if link in expected_links else set())
+            if extra:
+                return False, f"{link} still touches {sorted(extra)} at the end"
+    del surfaces
+    robot.update(truth.q)
+    rotation = robot.rotation(robot.spec.base_link)
+    tilt = float(np.arccos(np.clip(rotation[2, 2], -1, 1)))
+    if tilt > success.tilt_max:
+        return False, f"pelvis tilted {tilt:.2f} rad > {success.tilt_max:.2f} rad at the end"
+    if success.pelvis_height_min is not None:
+        soles = [robot.position(f.sole)[2] for f in robot.spec.feet.values()]
+        height = float(truth.position[2] - np.mean(soles))
+        if height < success.pelvis_height_min:
+            return False, (f"pelvis {height:.2f} m above the soles < "
+                           f"{success.pelvis_height_min:.2f} m")
+    if tracking_rms > success.pelvis_tracking_rms_max:
+        return False, (f"pelvis tracking RMS {tracking_rms * 100:.1f} cm > "
+                       f"{success.pelvis_tracking_rms_max * 100:.1f} cm")
+    return True, "all success criteria hold"
+
+
+def execute(loaded: LoadedTask, plan: dict[str, Any], out_dir: Path, *, gui: bool = False,
+            seed: int = 0, inputs_path: Path | None = None, max_time: float | None = None,
+            profile: bool = False) -> tuple[RunSummary, ExecutionResult]:
+    """Run the plan on the emulator; writes `out_dir/run.mcap`."""
+    robot = RobotModel(loaded.urdf_path, loaded.robot)
+    poses, supports = planned_poses(plan, robot, loaded.task)
+    inputs = OperatorInputs.load(inputs_path, robot) if inputs_path else None
+    out_dir.mkdir(parents=True, exist_ok=True)
+    emulator = Emulator(loaded.robot, loaded.environment, poses[0].q, urdf=loaded.urdf_path,
+                        dt=loaded.task.controller.dt, gui=gui, seed=seed)
+    started = time.perf_counter()
+    with emulator, RunLogger(out_dir / "run.mcap") as logger:
+        for path in loaded.files():
+            logger.attach(path.name, path.read_bytes(),
+                          "application/xml" if path.suffix == ".urdf" else "application/yaml")
+        logger.attach("plan.json", json.dumps(plan).encode(), "application/json")
+        logger.metadata("robot", {"joint_names": json.dumps(robot.joint_names),
+                                  "effort_limits": json.dumps(robot.effort.tolist()),
+                                  "mass": f"{robot.mass:.4f}"})
+        logger.metadata("run", {"task": loaded.task.name, "seed": str(seed)})
+        recorder = _Recorder(logger, emulator, robot.joint_names, robot.effort)
+        executor = Executor(robot, loaded.task, poses, supports, emulator, inputs, recorder,
+                            profile)
+        result = executor.run(max_time)
+        wall = time.perf_counter() - started
+        truth = emulator.truth()
+        tracking = float(np.sqrt(np.mean(np.square(recorder.truth_errors))))
+        success, reason = judge_success(loaded, truth, result, tracking, robot)
+        est = np.asarray(recorder.estimate_errors)
+        summary = RunSummary(
+            success=success, reason=reason, phases_entered=result.phases_entered,
+            phase_durations=_phase_durations(result), pelvis_tracking_rms=tracking,
+            estimator_rms=float(np.sqrt(np.mean(est**2))), estimator_max=float(est.max()),
+            sim_time_s=result.sim_time, wall_time_s=wall,
+            real_time_factor=result.sim_time / wall if wall > 0 else 0.0,
+            final_contacts=[{"link": c.link, "body": c.body, "normal_force": c.normal_force}
+                            for c in truth.contacts],
+            torque_clip_ratio=float(emulator.info().get("clip_ratio", 0.0)),
+        )
+        logger.log("/run/summary", result.sim_time, {
+            "success": summary.success, "reason": summary.reason,
+            "sim_time_s": summary.sim_time_s, "wall_time_s": summary.wall_time_s,
+            "real_time_factor": summary.real_time_factor})
+    return summary, result
