@@ -189,6 +189,7 @@ class ReferenceGenerator:
         self.foot_forces: dict[str, float] = {}  # measured upward force per foot, set per tick
         self.touch_force = TOUCH_FORCE_SHARE * robot.mass * 9.81
         self._landed: dict[tuple[int, str], np.ndarray] = {}
+        self._landed_at: dict[tuple[int, str], float] = {}
 
     def _keyframe_pose(self, segment: Segment, label: str) -> PlannedPose:
         if label == "a":
@@ -334,9 +335,17 @@ class ReferenceGenerator:
         if local >= duration and contact.name in self.feet:
             pb = self._touchdown(segment, frame, contact.name, pb, normal_b,
                                  (local - duration) / TOUCHDOWN_TIME)
-        if local < duration:
+        key = (segment.phase, frame)
+        if local < duration and key not in self._landed:
             position, rate = swing_path(pa, pb, normal_a, normal_b, motion.lift, motion.clearance,
                                         local, duration)
+            if (contact.name in self.feet and local > 0.5 * duration
+                    and self.foot_forces.get(contact.name, 0.0) >= self.touch_force):
+                # touched down early (e.g. heel first): the contact is here, stop the swing
+                self._landed[key] = position
+                self._landed_at[key] = local
+                self.offsets[frame] = position - pb
+                pb = position
             rotation = None
             if planar:
                 rotation = slerp(ra, rb, local, duration)
@@ -346,10 +355,13 @@ class ReferenceGenerator:
                     lateral = rotation[:, 1]
                     rotation = pin.exp3(-motion.toe_up * s * lateral) @ rotation
             return PointTarget(position, rate, rotation, gains), False, False
-        landed = (segment.phase, frame) in self._landed or contact.name not in self.feet
+        if key in self._landed:
+            pb = self._landed[key]
+        landed = key in self._landed or contact.name not in self.feet
         if planar and motion.touchdown == "soft":
             # land heel first, then let the compliant ankle lay the sole flat
-            settle = min((local - duration) / TOUCHDOWN_TIME, 1.0)
+            settle = min(max(local - self._landed_at.get(key, duration), 0.0) / TOUCHDOWN_TIME,
+                         1.0)
             lateral = rb[:, 1]
             rotation = pin.exp3(-motion.toe_up * (1.0 - settle) * lateral) @ rb
             return PointTarget(pb.copy(), rotation=rotation, gains=gains), landed, settle < 1.0

@@ -47,5 +47,7 @@ class RobotSpec(Spec):
         min_length=1, description="servo gain groups; the first group matching a joint wins"
     )
     soft_touchdown_kf: Positive = Field(
-        1.0, description="ankle torque-feedback gain Kf used during a soft touchdown [-]"
+        0.3, lt=1.0,
+        description="ankle torque-feedback gain Kf used during a soft touchdown [-]; below 1 "
+        "so the torque loop on the measured torque stays stable",
     )

@@ -47,4 +47,4 @@ servo:
   - {joints: "[lr]_arm_(shz|shx|ely|elx)", kp: 300.0, kd: 3.0}
   - {joints: "[lr]_arm_(uwy|mwx|lwy)|neck_ay", kp: 30.0, kd: 0.3}
 
-soft_touchdown_kf: 1.0
+soft_touchdown_kf: 0.3  # < 1: the emulated torque sensor reads the applied torque

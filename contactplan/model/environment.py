@@ -1,0 +1,504 @@
+"""The environment as geometry: named contact surfaces, regions on them, and signed distances.
+
+Built from a validated `EnvironmentSpec`. Everything is expressed in the world frame.
+
+Body poses
+    A body's `position` is the centre of its primitive; its orientation is `rpy` = (roll,
+    pitch, yaw) in the URDF convention, R = Rz(yaw) @ Ry(pitch) @ Rx(roll) (rotations about the
+    fixed world axes x, then y, then z). A cylinder's axis is its local z; `length` is along it.
+
+Surfaces
+    Every face of every non-obstacle box is a surface named `<body>.<face>`; obstacle bodies
+    (`obstacle: true`) are never contact surfaces, so they have none. The ground, when there is
+    one, gives `ground.top` (origin (0, 0, height), half extents 1e3 m). A surface has a frame:
+    origin at the face centre, rotation matrix R whose columns are (u axis, v axis, normal), the
+    normal pointing out of the body (into the robot that touches it). Coordinates (u, v) on a
+    surface are metres from the face centre along u and v. In the box frame (after the rpy):
+
+    ======  =========  ======  ======  ======
+    face    normal n   u axis  v axis  check
+    ======  =========  ======  ======  ======
+    top     +z         +x      +y      x × y = z
+    bottom  -z         +x      -y      x × -y = -z
+    front   +x         +y      +z      y × z = x
+    back    -x         -y      +z      -y × z = -x
+    left    +y         -x      +z      -x × z = y
+    right   -y         +x      +z      x × z = -y
+    ======  =========  ======  ======  ======
+
+    Every frame is right-handed (u × v = n). The side faces all have v = +z of the box (up for an
+    upright box), and u runs counter-clockwise seen from above.
+
+Signed distances
+    `Environment.signed_distance(points, radii)` is, for spheres of the given radii, the
+    smallest signed distance to any body (exact point-box, point-cylinder and point-sphere
+    distances; the ground plane gives z - height) minus the radius: negative means penetration.
+    The gradient with respect to the sphere centre is that of the nearest body (unit length,
+    pointing away from it), which is what a Gauss-Newton collision cost needs.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Collection, Iterable, Sequence
+from dataclasses import dataclass, field
+from typing import Literal
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from contactplan.spec.environment import FACES, BodySpec, EnvironmentSpec
+
+FloatArray = NDArray[np.float64]
+
+GROUND = "ground"
+GROUND_HALF_EXTENT = 1.0e3
+"""Half extent [m] of the `ground.top` surface: large enough to be unbounded in practice."""
+
+_E = np.eye(3)
+FACE_AXES: dict[str, tuple[FloatArray, FloatArray, FloatArray]] = {
+    "top": (_E[0], _E[1], _E[2]),
+    "bottom": (_E[0], -_E[1], -_E[2]),
+    "front": (_E[1], _E[2], _E[0]),
+    "back": (-_E[1], _E[2], -_E[0]),
+    "left": (-_E[0], _E[2], _E[1]),
+    "right": (_E[0], _E[2], -_E[1]),
+}
+"""Face -> (u, v, n) unit vectors in the box frame (see the module docstring)."""
+assert tuple(FACE_AXES) == FACES
+
+
+def rpy_matrix(rpy: ArrayLike) -> FloatArray:
+    """Rotation matrix of URDF roll-pitch-yaw: Rz(yaw) @ Ry(pitch) @ Rx(roll)."""
+    r, p, y = np.asarray(rpy, dtype=float)
+    cr, sr, cp, sp, cy, sy = np.cos(r), np.sin(r), np.cos(p), np.sin(p), np.cos(y), np.sin(y)
+    rx = np.array([[1.0, 0.0, 0.0], [0.0, cr, -sr], [0.0, sr, cr]])
+    ry = np.array([[cp, 0.0, sp], [0.0, 1.0, 0.0], [-sp, 0.0, cp]])
+    rz = np.array([[cy, -sy, 0.0], [sy, cy, 0.0], [0.0, 0.0, 1.0]])
+    return rz @ ry @ rx
+
+
+@dataclass(frozen=True, eq=False)
+class Surface:
+    """A planar rectangle the robot may touch: a box face or the ground."""
+
+    name: str
+    body: str
+    origin: FloatArray
+    rotation: FloatArray
+    """Columns: u axis, v axis, outward normal (world frame)."""
+    half_extents: tuple[float, float]
+    friction: float
+
+    @property
+    def normal(self) -> FloatArray:
+        """Outward unit normal (into the robot touching the surface)."""
+        return self.rotation[:, 2].copy()
+
+    @property
+    def u_axis(self) -> FloatArray:
+        return self.rotation[:, 0].copy()
+
+    @property
+    def v_axis(self) -> FloatArray:
+        return self.rotation[:, 1].copy()
+
+    def point(self, uv: ArrayLike) -> FloatArray:
+        """World point(s) of surface coordinates `uv` ((2,) or (N, 2))."""
+        uv = np.asarray(uv, dtype=float)
+        return self.origin + uv @ self.rotation[:, :2].T
+
+    def to_uv(self, xyz: ArrayLike) -> FloatArray:
+        """Surface coordinates of the projection of world point(s) `xyz` ((3,) or (N, 3))."""
+        xyz = np.asarray(xyz, dtype=float)
+        return (xyz - self.origin) @ self.rotation[:, :2]
+
+    def height(self, xyz: ArrayLike) -> FloatArray | float:
+        """Signed distance of world point(s) from the surface plane, along the normal."""
+        xyz = np.asarray(xyz, dtype=float)
+        return (xyz - self.origin) @ self.rotation[:, 2]
+
+    def contains(self, uv: ArrayLike, margin: float = 0.0) -> bool | NDArray[np.bool_]:
+        """Whether `uv` ((2,) or (N, 2)) lies on the face, at least `margin` from its edges."""
+        uv = np.asarray(uv, dtype=float)
+        half = np.asarray(self.half_extents) - margin
+        inside = np.all(np.abs(uv) <= half + 1e-12, axis=-1)
+        return bool(inside) if inside.ndim == 0 else inside
+
+
+@dataclass(frozen=True, eq=False)
+class Region:
+    """An axis-aligned rectangle in a surface's (u, v) coordinates."""
+
+    name: str
+    surface: Surface
+    center: FloatArray
+    size: FloatArray
+
+    @property
+    def lower(self) -> FloatArray:
+        return self.center - 0.5 * self.size
+
+    @property
+    def upper(self) -> FloatArray:
+        return self.center + 0.5 * self.size
+
+    def contains(self, uv: ArrayLike, margin: float = 0.0) -> bool | NDArray[np.bool_]:
+        """Whether surface coordinates `uv` ((2,) or (N, 2)) lie in the region."""
+        uv = np.asarray(uv, dtype=float)
+        inside = np.all(
+            (uv >= self.lower + margin - 1e-12) & (uv <= self.upper - margin + 1e-12), axis=-1
+        )
+        return bool(inside) if inside.ndim == 0 else inside
+
+    def contains_on_surface(self) -> bool:
+        """Whether the whole rectangle lies on its surface (a region hanging off is an error)."""
+        corners = np.array([self.lower, self.upper, [self.lower[0], self.upper[1]]])
+        return bool(np.all(self.surface.contains(corners)))
+
+    def point(self, uv: ArrayLike) -> FloatArray:
+        """World point(s) of surface coordinates `uv`."""
+        return self.surface.point(uv)
+
+    def corners(self) -> FloatArray:
+        """The four world corners, counter-clockwise about the surface normal."""
+        lo, hi = self.lower, self.upper
+        uv = np.array([[lo[0], lo[1]], [hi[0], lo[1]], [hi[0], hi[1]], [lo[0], hi[1]]])
+        return self.surface.point(uv)
+
+
+@dataclass(frozen=True, eq=False)
+class Body:
+    """A fixed primitive: box (full `size`), cylinder (`radius`, `length` along local z) or
+    sphere (`radius`)."""
+
+    name: str
+    shape: Literal["box", "cylinder", "sphere"]
+    position: FloatArray
+    rotation: FloatArray
+    size: FloatArray | None
+    radius: float | None
+    length: float | None
+    friction: float
+    obstacle: bool
+    color: tuple[float, float, float, float] = (0.6, 0.6, 0.6, 1.0)
+
+    @classmethod
+    def from_spec(cls, spec: BodySpec) -> Body:
+        return cls(
+            name=spec.name,
+            shape=spec.shape,
+            position=np.asarray(spec.position, dtype=float),
+            rotation=rpy_matrix(spec.rpy),
+            size=None if spec.size is None else np.asarray(spec.size, dtype=float),
+            radius=spec.radius,
+            length=spec.length,
+            friction=spec.friction,
+            obstacle=spec.obstacle,
+            color=tuple(spec.color),  # type: ignore[arg-type]
+        )
+
+    def signed_distance(self, points: ArrayLike) -> tuple[FloatArray, FloatArray]:
+        """Exact signed distance of world points (N, 3) to this body and its gradient (N, 3)."""
+        p = np.atleast_2d(np.asarray(points, dtype=float))
+        local = (p - self.position) @ self.rotation  # R^T (p - c), row-wise
+        if self.shape == "box":
+            assert self.size is not None
+            d, g = _box_sdf(local[:, None, :], 0.5 * self.size[None, :])
+        elif self.shape == "cylinder":
+            assert self.radius is not None and self.length is not None
+            d, g = _cylinder_sdf(
+                local[:, None, :], np.array([self.radius]), np.array([0.5 * self.length])
+            )
+        else:
+            assert self.radius is not None
+            d, g = _sphere_sdf(local[:, None, :], np.array([self.radius]))
+        return d[:, 0], g[:, 0, :] @ self.rotation.T
+
+
+def _box_sdf(local: FloatArray, half: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """Point-box signed distance in box frames: local (N, B, 3), half (B, 3) -> (N, B), grad."""
+    q = np.abs(local) - half
+    outside = np.maximum(q, 0.0)
+    out_norm = np.linalg.norm(outside, axis=-1)
+    q_max = q.max(axis=-1)
+    dist = out_norm + np.minimum(q_max, 0.0)
+    sign = np.where(local >= 0.0, 1.0, -1.0)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        grad_out = sign * outside / out_norm[..., None]
+    axis = np.argmax(q, axis=-1)
+    grad_in = np.take_along_axis(sign, axis[..., None], axis=-1) * np.eye(3)[axis]
+    grad = np.where((out_norm > 0.0)[..., None], grad_out, grad_in)
+    return dist, grad
+
+
+def _cylinder_sdf(
+    local: FloatArray, radius: FloatArray, half_length: FloatArray
+) -> tuple[FloatArray, FloatArray]:
+    """Point-cylinder signed distance (axis local z): local (N, B, 3) -> (N, B), grad (N, B, 3)."""
+    rho = np.linalg.norm(local[..., :2], axis=-1)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        radial = np.where(
+            (rho > 0.0)[..., None],
+            np.concatenate([local[..., :2] / rho[..., None], np.zeros_like(rho)[..., None]], -1),
+            np.array([1.0, 0.0, 0.0]),
+        )
+    axial = np.zeros_like(local)
+    axial[..., 2] = np.where(local[..., 2] >= 0.0, 1.0, -1.0)
+    a = rho - radius
+    b = np.abs(local[..., 2]) - half_length
+    oa, ob = np.maximum(a, 0.0), np.maximum(b, 0.0)
+    out_norm = np.hypot(oa, ob)
+    dist = out_norm + np.minimum(np.maximum(a, b), 0.0)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        grad_out = (oa[..., None] * radial + ob[..., None] * axial) / out_norm[..., None]
+    grad_in = np.where((a >= b)[..., None], radial, axial)
+    grad = np.where((out_norm > 0.0)[..., None], grad_out, grad_in)
+    return dist, grad
+
+
+def _sphere_sdf(local: FloatArray, radius: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """Point-sphere signed distance: local (N, B, 3) offsets from centres -> (N, B), grad."""
+    norm = np.linalg.norm(local, axis=-1)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        grad = np.where((norm > 0.0)[..., None], local / norm[..., None], np.array([0, 0, 1.0]))
+    return norm - radius, grad
+
+
+@dataclass(frozen=True)
+class DistanceQuery:
+    """Result of a signed-distance query for N spheres."""
+
+    distance: FloatArray
+    """(N,) smallest signed distance to any considered body, minus the sphere radius [m]."""
+    gradient: FloatArray
+    """(N, 3) gradient of `distance` with respect to the sphere centre (unit vectors)."""
+    body: list[str | None]
+    """Name of the nearest body per sphere (`ground` for the ground; None if nothing)."""
+
+
+@dataclass(frozen=True, eq=False)
+class _ShapeBatch:
+    """Bodies of one shape stacked for vectorized distance queries."""
+
+    names: list[str]
+    position: FloatArray  # (B, 3)
+    rotation: FloatArray  # (B, 3, 3)
+    params: tuple[FloatArray, ...]  # per-shape dimension arrays, each (B,) or (B, 3)
+
+
+@dataclass(eq=False)
+class Environment:
+    """Bodies, named surfaces and regions of one environment file, with distance queries."""
+
+    name: str
+    bodies: dict[str, Body]
+    ground_height: float | None
+    ground_friction: float | None
+    surfaces: dict[str, Surface] = field(default_factory=dict)
+    regions: dict[str, Region] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        self._batches = self._make_batches()
+        self.distance_names: list[str] = [n for b in self._batches.values() for n in b.names]
+        """Column order of `body_distances` (bodies by shape, then `ground`)."""
+        if self.ground_height is not None:
+            self.distance_names.append(GROUND)
+
+    @classmethod
+    def from_spec(cls, spec: EnvironmentSpec) -> Environment:
+        """Build the model; raises ValueError on duplicate names or unknown region surfaces."""
+        bodies: dict[str, Body] = {}
+        for body_spec in spec.bodies:
+            if body_spec.name in bodies or body_spec.name == GROUND:
+                raise ValueError(f"body name '{body_spec.name}' is used twice or is reserved")
+            bodies[body_spec.name] = Body.from_spec(body_spec)
+        surfaces: dict[str, Surface] = {}
+        for body in bodies.values():
+            if body.shape == "box" and not body.obstacle:
+                for face in FACES:
+                    surface = box_face(body, face)
+                    surfaces[surface.name] = surface
+        ground = spec.ground
+        if ground is not None:
+            surfaces[f"{GROUND}.top"] = Surface(
+                name=f"{GROUND}.top",
+                body=GROUND,
+                origin=np.array([0.0, 0.0, ground.height]),
+                rotation=np.eye(3),
+                half_extents=(GROUND_HALF_EXTENT, GROUND_HALF_EXTENT),
+                friction=ground.friction,
+            )
+        regions: dict[str, Region] = {}
+        for region_name, region_spec in spec.regions.items():
+            if region_spec.surface not in surfaces:
+                raise ValueError(
+                    f"region '{region_name}': unknown surface '{region_spec.surface}' "
+                    f"(known: {', '.join(sorted(surfaces))})"
+                )
+            regions[region_name] = Region(
+                name=region_name,
+                surface=surfaces[region_spec.surface],
+                center=np.asarray(region_spec.center, dtype=float),
+                size=np.asarray(region_spec.size, dtype=float),
+            )
+        return cls(
+            name=spec.name,
+            bodies=bodies,
+            ground_height=None if ground is None else ground.height,
+            ground_friction=None if ground is None else ground.friction,
+            surfaces=surfaces,
+            regions=regions,
+        )
+
+    @property
+    def obstacles(self) -> dict[str, Body]:
+        """Bodies marked `obstacle: true` (to avoid, never to touch)."""
+        return {name: body for name, body in self.bodies.items() if body.obstacle}
+
+    def surface(self, name: str) -> Surface:
+        """The surface `name`, with a helpful error listing the known ones."""
+        try:
+            return self.surfaces[name]
+        except KeyError:
+            raise KeyError(
+                f"unknown surface '{name}' (known: {', '.join(sorted(self.surfaces))})"
+            ) from None
+
+    def problems(self) -> list[str]:
+        """Human-readable consistency problems (regions off their surfaces); empty if none."""
+        return [
+            f"region '{r.name}' extends beyond its surface '{r.surface.name}'"
+            for r in self.regions.values()
+            if not r.contains_on_surface()
+        ]
+
+    # ----------------------------------------------------------------- signed distances
+
+    def _make_batches(self) -> dict[str, _ShapeBatch]:
+        batches: dict[str, _ShapeBatch] = {}
+        for shape in ("box", "cylinder", "sphere"):
+            group = [b for b in self.bodies.values() if b.shape == shape]
+            if not group:
+                continue
+            if shape == "box":
+                params: tuple[FloatArray, ...] = (np.array([0.5 * b.size for b in group]),)  # type: ignore[operator]
+            elif shape == "cylinder":
+                params = (
+                    np.array([b.radius for b in group], dtype=float),
+                    np.array([0.5 * b.length for b in group], dtype=float),  # type: ignore[operator]
+                )
+            else:
+                params = (np.array([b.radius for b in group], dtype=float),)
+            batches[shape] = _ShapeBatch(
+                names=[b.name for b in group],
+                position=np.array([b.position for b in group]),
+                rotation=np.array([b.rotation for b in group]),
+                params=params,
+            )
+        return batches
+
+    def body_distances(self, points: ArrayLike) -> tuple[FloatArray, FloatArray]:
+        """Signed distance of every point (N, 3) to every body: (N, M) and gradients (N, M, 3),
+        columns in `distance_names` order."""
+        p = np.atleast_2d(np.asarray(points, dtype=float))
+        dists: list[FloatArray] = []
+        grads: list[FloatArray] = []
+        for shape, batch in self._batches.items():
+            # local[n, b] = R_b^T (p_n - c_b)
+            local = np.einsum("bji,nbj->nbi", batch.rotation, p[:, None, :] - batch.position)
+            if shape == "box":
+                d, g = _box_sdf(local, batch.params[0])
+            elif shape == "cylinder":
+                d, g = _cylinder_sdf(local, batch.params[0], batch.params[1])
+            else:
+                d, g = _sphere_sdf(local, batch.params[0])
+            dists.append(d)
+            grads.append(np.einsum("bij,nbj->nbi", batch.rotation, g))
+        if self.ground_height is not None:
+            dists.append((p[:, 2] - self.ground_height)[:, None])
+            grads.append(np.broadcast_to(np.array([0.0, 0.0, 1.0]), (len(p), 1, 3)))
+        if not dists:
+            return np.zeros((len(p), 0)), np.zeros((len(p), 0, 3))
+        return np.concatenate(dists, axis=1), np.concatenate(grads, axis=1)
+
+    def query(
+        self,
+        points: ArrayLike,
+        radii: ArrayLike | float = 0.0,
+        exclude: Collection[str] = (),
+        exclude_per_point: Sequence[Iterable[str]] | None = None,
+    ) -> DistanceQuery:
+        """Nearest-body signed distance of spheres (centres (N, 3), radii (N,) or scalar).
+
+        `exclude` names bodies (or `ground`) ignored for every sphere, e.g. the seat the pelvis
+        sits on; `exclude_per_point[i]` adds names ignored for sphere i only. With nothing left
+        to collide with, the distance is +inf and the gradient zero.
+        """
+        p = np.atleast_2d(np.asarray(points, dtype=float))
+        n = len(p)
+        r = np.broadcast_to(np.asarray(radii, dtype=float), (n,))
+        unknown = set(exclude) - set(self.distance_names)
+        if exclude_per_point is not None:
+            if len(exclude_per_point) != n:
+                raise ValueError("exclude_per_point needs one entry per point")
+            for names in exclude_per_point:
+                unknown |= set(names) - set(self.distance_names)
+        if unknown:
+            raise KeyError(f"unknown bodies to exclude: {sorted(unknown)}")
+        d, g = self.body_distances(p)
+        if d.shape[1]:
+            column = {name: j for j, name in enumerate(self.distance_names)}
+            d = d.copy()
+            d[:, [column[name] for name in exclude]] = np.inf
+            if exclude_per_point is not None:
+                for i, names in enumerate(exclude_per_point):
+                    d[i, [column[name] for name in names]] = np.inf
+        if d.shape[1] == 0:
+            return DistanceQuery(np.full(n, np.inf), np.zeros((n, 3)), [None] * n)
+        best = np.argmin(d, axis=1)
+        dist = d[np.arange(n), best]
+        finite = np.isfinite(dist)
+        grad = np.where(finite[:, None], g[np.arange(n), best], 0.0)
+        names: list[str | None] = [
+            self.distance_names[j] if ok else None for j, ok in zip(best, finite, strict=True)
+        ]
+        return DistanceQuery(dist - r, grad, names)
+
+    def signed_distance(
+        self,
+        points: ArrayLike,
+        radii: ArrayLike | float = 0.0,
+        exclude: Collection[str] = (),
+        exclude_per_point: Sequence[Iterable[str]] | None = None,
+    ) -> FloatArray:
+        """(N,) smallest signed distance from each sphere to the environment [m]."""
+        return self.query(points, radii, exclude, exclude_per_point).distance
+
+    def signed_distance_gradient(
+        self,
+        points: ArrayLike,
+        radii: ArrayLike | float = 0.0,
+        exclude: Collection[str] = (),
+        exclude_per_point: Sequence[Iterable[str]] | None = None,
+    ) -> FloatArray:
+        """(N, 3) gradient of `signed_distance` with respect to the sphere centres."""
+        return self.query(points, radii, exclude, exclude_per_point).gradient
+
+
+def box_face(body: Body, face: str) -> Surface:
+    """The surface frame of one face of a box body (see the module docstring)."""
+    if body.shape != "box" or body.size is None:
+        raise ValueError(f"body '{body.name}' is not a box")
+    u, v, n = FACE_AXES[face]
+    half = 0.5 * body.size
+    rotation = body.rotation @ np.column_stack([u, v, n])
+    origin = body.position + body.rotation @ (n * half)
+    half_extents = (float(np.abs(u) @ half), float(np.abs(v) @ half))
+    return Surface(
+        name=f"{body.name}.{face}",
+        body=body.name,
+        origin=origin,
+        rotation=rotation,
+        half_extents=half_extents,
+        friction=body.friction,
+    )
