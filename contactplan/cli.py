@@ -152,7 +152,8 @@ def run_planner(loaded, out: Path | None, workers: int | None, as_json: bool,
     if render:
         from contactplan.analysis.snapshots import render_plan
 
-        render_plan(document, loaded.urdf_path, loaded.environment, target.parent)
+        render_plan(document, loaded.urdf_path, loaded.environment, target.parent,
+                    loaded.task.view)
     return document, target
 
 
@@ -233,6 +234,24 @@ def run(
                    f"(real-time factor {summary.real_time_factor:.1f})")
         typer.echo(f"  log              {out / 'run.mcap'}")
     raise typer.Exit(code=0 if summary.success else 1)
+
+
+@app.command()
+def replay(
+    run_log: Annotated[Path, typer.Argument(help="run log (run.mcap)", show_default=False)],
+    out: Annotated[
+        Path | None,
+        typer.Option("-o", "--out", help="folder for the figures (default: the log's folder)"),
+    ] = None,
+    as_json: Annotated[bool, typer.Option("--json", help="print the summary as JSON")] = False,
+    repair: Annotated[
+        Path | None, typer.Option("--repair", help="also write a finished, indexed copy")
+    ] = None,
+) -> None:
+    """Summary and figures (PNG) of a run log: what happened, and where it went wrong."""
+    from contactplan.analysis.replay import replay as replay_log
+
+    raise typer.Exit(code=guarded(lambda: replay_log(run_log, out, as_json, repair)))
 
 
 def plan_summary(document: dict) -> dict:

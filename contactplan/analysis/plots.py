@@ -83,13 +83,20 @@ def phase_lines(axes: list[Axes], phases: list[dict[str, Any]], label: bool = Tr
     if not phases:
         return
     top = axes[0]
+    lo, hi = phases[0]["start_s"], max(phases[-1]["end_s"], phases[0]["start_s"] + 1e-9)
+    lo, hi = min(lo, top.get_xlim()[0]), max(hi, top.get_xlim()[1])
+    previous, level = None, 0
     for p in phases:
         for ax in axes:
             ax.axvline(p["start_s"], color="0.45", lw=0.8, ls=":")
         if label:
+            # Labels of phases that start close together are stacked, not overprinted.
+            close = previous is not None and p["start_s"] - previous < 0.04 * (hi - lo)
+            level = level + 1 if close else 0
+            previous = p["start_s"]
             top.text(
                 p["start_s"],
-                1.02,
+                1.02 + 0.09 * level,
                 p["phase"],
                 transform=top.get_xaxis_transform(),
                 rotation=30,
@@ -392,20 +399,47 @@ def _labelled(image: np.ndarray, text: str) -> np.ndarray:
     return out[: h + strip, :w]
 
 
-def _environment(run: RunData) -> Any:
-    """The environment spec attached to the log, or None (render without environment)."""
+def _yaml_attachments(run: RunData) -> list[tuple[str, Any]]:
+    """(name, parsed content) of every attached YAML file that parses."""
     import yaml
+
+    out = []
+    for attachment in run.attachments:
+        if attachment.name.lower().endswith((".yaml", ".yml")):
+            try:
+                out.append((attachment.name, yaml.safe_load(attachment.data)))
+            except yaml.YAMLError:
+                continue
+    return out
+
+
+def _environment(files: list[tuple[str, Any]]) -> Any:
+    """The attached environment spec, or None (render without environment)."""
     from pydantic import ValidationError
 
     from contactplan.spec.environment import EnvironmentSpec
 
-    candidates = [a for a in run.attachments if a.name.lower().endswith((".yaml", ".yml"))]
-    candidates.sort(key=lambda a: "environment" not in a.name.lower())  # likely ones first
-    for attachment in candidates:
+    likely_first = sorted(files, key=lambda f: "environment" not in f[0].lower())
+    for _, data in likely_first:
         try:
-            return EnvironmentSpec.model_validate(yaml.safe_load(attachment.data))
-        except (yaml.YAMLError, ValidationError, TypeError, ValueError):
+            return EnvironmentSpec.model_validate(data)
+        except (ValidationError, TypeError, ValueError):
             continue
+    return None
+
+
+def _view(files: list[tuple[str, Any]]) -> Any:
+    """The attached task's `view` (camera), or None for the default view."""
+    from pydantic import ValidationError
+
+    from contactplan.spec.task import ViewSpec
+
+    for _, data in files:
+        if isinstance(data, dict) and "phases" in data and isinstance(data.get("view"), dict):
+            try:
+                return ViewSpec.model_validate(data["view"])
+            except ValidationError:
+                continue
     return None
 
 
@@ -443,7 +477,8 @@ def phase_snapshots(
         from contactplan.emulator.render import render_configuration
         from contactplan.emulator.world import joint_order
 
-    environment = _environment(run)
+    files = _yaml_attachments(run)
+    environment, view = _environment(files), _view(files)
     images = []
     with tempfile.TemporaryDirectory(prefix="contactplan-replay-") as tmp:
         urdf_path = Path(tmp) / Path(urdf.name).name
@@ -456,7 +491,7 @@ def phase_snapshots(
                 q = configuration_at(run, t, order)
                 if np.isfinite(q).all() and np.linalg.norm(q[3:7]) > 1e-9:
                     image = render_configuration(
-                        urdf_path, environment, q, camera_for(q), width, height
+                        urdf_path, environment, q, camera_for(q, view), width, height
                     )
                 else:
                     image = np.full((height, width, 3), 200, dtype=np.uint8)

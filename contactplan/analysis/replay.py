@@ -72,8 +72,8 @@ def replay(
 # --- the human summary -------------------------------------------------------------------------
 
 
-def _s(value: float | None, digits: int = 3) -> str:
-    return "-" if value is None else f"{value:.{digits}f}"
+def _s(value: float | None, digits: int = 3, unit: str = "") -> str:
+    return "-" if value is None else f"{value:.{digits}f}{unit}"
 
 
 def _mm(stats: dict[str, Any] | None) -> str:
@@ -94,8 +94,8 @@ def format_summary(summary: dict[str, Any]) -> str:
     lines = [f"{Path(summary['file']).name}: {verdict}: {summary['reason']}"]
     state = "finished" if log["finished"] else f"recovered ({log['problem']})"
     lines.append(
-        f"  log {state}, {log['messages']} messages, {log['chunks']} chunks; sim "
-        f"{_s(summary['sim_time_s'], 2)} s, wall {_s(summary['wall_time_s'], 2)} s, "
+        f"  log {state}, {log['messages']} messages, {log['chunks']} chunks; "
+        f"sim {_s(summary['sim_time_s'], 2, ' s')}, wall {_s(summary['wall_time_s'], 2, ' s')}, "
         f"real-time factor {_s(summary['real_time_factor'], 2)}"
     )
     if log["malformed"]:

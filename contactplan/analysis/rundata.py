@@ -388,12 +388,18 @@ def _limits_from_urdf(data: bytes) -> dict[str, float]:
 def effort_limits(run: RunData) -> tuple[dict[str, float], str | None, str | None]:
     """Joint effort limits [N m or N], where they came from, and why none were found.
 
-    Metadata `robot.effort_limits` (JSON: {joint: limit} or a list in /joint_states order) wins;
-    otherwise the URDF attachment's `<limit effort>`.
+    Metadata `robot.effort_limits` (JSON: {joint: limit}, or a list in the order of metadata
+    `robot.joint_names`, else of /joint_states) wins; otherwise the URDF's `<limit effort>`.
     """
-    names = run.joint_states.names if run.joint_states is not None else []
+    robot = run.metadata.get("robot", {})
+    names: list[str] = run.joint_states.names if run.joint_states is not None else []
     problems = []
-    raw = run.metadata.get("robot", {}).get("effort_limits")
+    if robot.get("joint_names"):
+        try:
+            names = [str(n) for n in json.loads(robot["joint_names"])]
+        except (ValueError, TypeError) as error:
+            problems.append(f"metadata robot.joint_names unreadable ({error})")
+    raw = robot.get("effort_limits")
     if raw:
         try:
             limits = _limits_from_json(raw, names)

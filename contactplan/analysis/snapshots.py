@@ -9,6 +9,7 @@ import numpy as np
 
 from contactplan.emulator.render import Camera, render_configuration
 from contactplan.spec.environment import EnvironmentSpec
+from contactplan.spec.task import ViewSpec
 
 
 def save_png(image: np.ndarray, path: Path) -> None:
@@ -21,10 +22,11 @@ def save_png(image: np.ndarray, path: Path) -> None:
     plt.imsave(path, image)
 
 
-def camera_for(q: np.ndarray) -> Camera:
-    """A three-quarter view from the robot's front right, aimed at its pelvis."""
+def camera_for(q: np.ndarray, view: ViewSpec | None = None) -> Camera:
+    """The task's view, aimed at the robot's pelvis."""
+    view = view or ViewSpec()
     target = (float(q[0]), float(q[1]), float(q[2]) - 0.1)
-    return Camera(target=target, distance=2.6, yaw=125.0, pitch=-18.0)
+    return Camera(target=target, distance=view.distance, yaw=view.yaw, pitch=view.pitch)
 
 
 def contact_sheet(images: list[np.ndarray], columns: int = 3) -> np.ndarray:
@@ -38,14 +40,21 @@ def contact_sheet(images: list[np.ndarray], columns: int = 3) -> np.ndarray:
     return sheet
 
 
-def render_plan(plan: dict[str, Any], urdf: Path, environment: EnvironmentSpec,
-                out_dir: Path, width: int = 480, height: int = 360) -> list[Path]:
+def render_plan(
+    plan: dict[str, Any],
+    urdf: Path,
+    environment: EnvironmentSpec,
+    out_dir: Path,
+    view: ViewSpec | None = None,
+    width: int = 480,
+    height: int = 360,
+) -> list[Path]:
     """One PNG per phase of the chosen sequence, and `poses.png` with all of them."""
     by_id = {c["id"]: c for phase in plan["phases"] for c in phase["candidates"]}
     paths, images = [], []
     for k, node in enumerate(plan["sequence"]):
         q = np.asarray(by_id[node]["q"])
-        image = render_configuration(urdf, environment, q, camera_for(q), width, height)
+        image = render_configuration(urdf, environment, q, camera_for(q, view), width, height)
         path = out_dir / f"pose_{k}_{node.split('/')[0]}.png"
         save_png(image, path)
         paths.append(path)

@@ -41,7 +41,7 @@ def summarize(path: str | Path) -> dict[str, Any]:
 
 
 def summarize_run(run: RunData) -> dict[str, Any]:
-    phases = phase_timeline(run.phase_events, run.end_s)
+    phases = phase_timeline(run.phase_events, run.end_s, run.start_s)
     rs = run.run_summary
     torque = torque_summary(run)
     summary: dict[str, Any] = {
@@ -113,9 +113,14 @@ def log_section(run: RunData) -> dict[str, Any]:
 # --- phases ------------------------------------------------------------------------------------
 
 
-def phase_timeline(events: Iterable[PhaseEvent], log_end_s: float | None) -> list[dict[str, Any]]:
+def phase_timeline(
+    events: Iterable[PhaseEvent], log_end_s: float | None, log_start_s: float | None = None
+) -> list[dict[str, Any]]:
     """One entry per phase visit, in order. `result`: exit, abort, `open` (still running when
-    the log ends) or `interrupted` (another phase was entered without an exit event)."""
+    the log ends) or `interrupted` (another phase was entered without an exit event).
+
+    An exit or abort without its enter event (an initial phase the state machine starts in
+    without announcing it) spans from the previous boundary, or the start of the log."""
     timeline: list[dict[str, Any]] = []
     current: dict[str, Any] | None = None
 
@@ -133,8 +138,9 @@ def phase_timeline(events: Iterable[PhaseEvent], log_end_s: float | None) -> lis
         if current is None or current["phase"] != event.phase:
             if current is not None:
                 close(event.t, "interrupted", f"no exit event before '{event.phase}' ended")
-            # An end without its enter (cut log, logger bug): the visit starts at its end.
-            current = {"phase": event.phase, "start_s": event.t, "enter_reason": "(no enter event)"}
+            start = timeline[-1]["end_s"] if timeline else log_start_s
+            start = event.t if start is None else min(start, event.t)
+            current = {"phase": event.phase, "start_s": start, "enter_reason": "(no enter event)"}
         close(event.t, event.event, event.reason)
         current = None
     if current is not None:

@@ -156,6 +156,8 @@ class Executor:
             tilt = float(np.arccos(np.clip(rotation[2, 2], -1.0, 1.0)))
             forces = self.estimator.upward_forces()
             events = self.fsm.tick(Observation(sensors.time, error, tilt, forces))
+            if ticks == 0:
+                events = self.fsm.events[:1] + events  # the first phase's enter event
             if self.observer is not None:
                 self.observer(TickRecord(now, sensors, estimate, reference, theta_d, thetadot_d,
                                          tau_d, command, support_names, events,

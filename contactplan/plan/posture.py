@@ -96,8 +96,10 @@ def contact_errors(robot: RobotModel, contacts: list[ContactTarget]) -> list[flo
             p = robot.position(corner)
             worst = max(worst, abs(float(c.surface.normal @ (p - c.surface.origin))))
         if c.position is not None:
-            sole = robot.position(c.frame)
-            worst = max(worst, float(np.linalg.norm(sole - c.position)))
+            anchor = robot.position(c.anchor)
+            offset = anchor - c.position
+            offset -= c.surface.normal * float(c.surface.normal @ offset)  # in-plane error
+            worst = max(worst, float(np.linalg.norm(offset)))
         if c.yaw is not None:
             x = robot.rotation(c.frame)[:, 0]
             side = float(x @ np.cross(c.surface.normal, c.yaw_direction))
@@ -147,15 +149,30 @@ class PostureOptimizer:
             p = robot.position(c.frame)
             n = c.surface.normal
             if c.position is not None:
-                equality(blocks.on_dq(jac[:3]), p - c.position)
+                anchor_jac = robot.jacobian(c.anchor)[:3] if c.anchor != c.frame else jac[:3]
+                anchor = robot.position(c.anchor)
+                if c.kind == "planar":
+                    # the sole plane is fixed by the rows below: pin the anchor's (u, v) only,
+                    # plus the sole's height, so no row is redundant
+                    for axis in (c.surface.u_axis, c.surface.v_axis):
+                        equality(blocks.on_dq(axis @ anchor_jac),
+                                 np.array([axis @ (anchor - c.position)]))
+                    equality(blocks.on_dq(n @ jac[:3]), np.array([n @ (p - c.surface.origin)]))
+                else:
+                    equality(blocks.on_dq(anchor_jac), anchor - c.position)
             else:
                 equality(blocks.on_dq(n @ jac[:3]), np.array([n @ (p - c.surface.origin)]))
                 local = p - c.surface.origin
                 for axis, half in ((c.surface.u_axis, c.surface.half_extents[0]),
                                    (c.surface.v_axis, c.surface.half_extents[1])):
                     row = blocks.on_dq(axis @ jac[:3])
-                    qp.add_constraint(_expr(row, np.array([axis @ local - half])) <= 0)
-                    qp.add_constraint(_expr(-row, np.array([-(axis @ local) - half])) <= 0)
+                    coordinate = float(axis @ local)
+                    if abs(coordinate) <= half:  # stay on the surface
+                        qp.add_constraint(_expr(row, np.array([coordinate - half])) <= 0)
+                        qp.add_constraint(_expr(-row, np.array([-coordinate - half])) <= 0)
+                    else:  # off its edge: pull it back on (a hard bound could be out of reach)
+                        edge = np.sign(coordinate) * half * 0.9
+                        soft(row, np.array([coordinate - edge]), hard_weight)
             if c.kind == "planar":
                 rot = robot.rotation(c.frame)
                 z_axis, x_axis = rot[:, 2], rot[:, 0]
@@ -299,6 +316,7 @@ class PostureOptimizer:
         s = self.settings
         started = time.perf_counter()
         q = (problem.q_nominal if q0 is None else q0).copy()
+        q[7:] = np.clip(q[7:], self.robot.q_min, self.robot.q_max)
         self._nominal_rotation(problem, next(iter(problem.costs.orientation), "universe"))
         forces = np.zeros((sum(len(c.force_frames) for c in problem.contacts), 3))
         failures = 0
@@ -310,7 +328,10 @@ class PostureOptimizer:
                 dq, forces = self._qp(problem, q, soft_equalities=False)
             except RuntimeError:
                 failures += 1
-                dq, forces = self._qp(problem, q, soft_equalities=True)
+                try:
+                    dq, forces = self._qp(problem, q, soft_equalities=True)
+                except RuntimeError:
+                    break  # no step exists from here: the verdict on this pose says why
             q = self.robot.integrate(q, dq)
             size = float(np.max(np.abs(dq)))
             history.append(size)

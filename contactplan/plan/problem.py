@@ -30,6 +30,11 @@ class ContactTarget:
     mu: float
     force_min: float
     force_max: float
+    anchor: str = ""  # URDF frame that `position` fixes (default: `frame`)
+
+    def __post_init__(self) -> None:
+        if not self.anchor:
+            self.anchor = self.frame
 
     @property
     def yaw_direction(self) -> np.ndarray:
@@ -111,6 +116,7 @@ def contact_targets(robot: RobotModel, env: Environment, phase: PhaseSpec,
                 mu=contact.mu if contact.mu is not None else surface.friction,
                 force_min=contact.force_min,
                 force_max=contact.force_max,
+                anchor=robot.frame_of(contact.anchor) if contact.anchor else "",
             )
         )
     return targets

@@ -2,10 +2,9 @@
 
 from __future__ import annotations
 
-import math
 from typing import Annotated
 
-from pydantic import AfterValidator, BaseModel, ConfigDict, Field
+from pydantic import BaseModel, BeforeValidator, ConfigDict, Field
 
 
 class Spec(BaseModel):
@@ -14,17 +13,20 @@ class Spec(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True, populate_by_name=True)
 
 
-def _finite(value: float) -> float:
-    if not math.isfinite(value):
-        raise ValueError("must be a finite number")
+def _not_bool(value: object) -> object:
+    # YAML reads yes/no/on/off/true/false as booleans, which pydantic would take as 1.0 / 0.0
+    if isinstance(value, bool):
+        raise ValueError(f"expected a number, got the boolean '{str(value).lower()}'")
     return value
 
 
-Finite = Annotated[float, AfterValidator(_finite)]
-NonNegative = Annotated[float, AfterValidator(_finite), Field(ge=0.0)]
-Positive = Annotated[float, AfterValidator(_finite), Field(gt=0.0)]
+# The bound comes first so that the JSON Schema carries it (minimum / exclusiveMinimum).
+Finite = Annotated[float, Field(allow_inf_nan=False), BeforeValidator(_not_bool)]
+NonNegative = Annotated[float, Field(ge=0.0, allow_inf_nan=False), BeforeValidator(_not_bool)]
+Positive = Annotated[float, Field(gt=0.0, allow_inf_nan=False), BeforeValidator(_not_bool)]
 Vec2 = tuple[Finite, Finite]
 Vec3 = tuple[Finite, Finite, Finite]
 PositiveVec2 = tuple[Positive, Positive]
 PositiveVec3 = tuple[Positive, Positive, Positive]
-Name = Annotated[str, Field(min_length=1, pattern=r"^[A-Za-z_][A-Za-z0-9_]*$")]
+NAME_PATTERN = r"^[A-Za-z_][A-Za-z0-9_]*$"
+Name = Annotated[str, Field(min_length=1, pattern=NAME_PATTERN)]

@@ -12,7 +12,16 @@ from typing import Literal
 
 from pydantic import Field, model_validator
 
-from contactplan.spec.base import Finite, Name, Positive, PositiveVec2, PositiveVec3, Spec, Vec2, Vec3
+from contactplan.spec.base import (
+    Finite,
+    Name,
+    Positive,
+    PositiveVec2,
+    PositiveVec3,
+    Spec,
+    Vec2,
+    Vec3,
+)
 
 FACES = ("top", "bottom", "front", "back", "left", "right")
 

@@ -8,6 +8,7 @@ the transitions), so a misspelt name is caught before any planning starts.
 from __future__ import annotations
 
 import re
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -100,7 +101,9 @@ def _check_robot(c: _Checker, src: YamlSource, robot: RobotSpec, urdf: UrdfInfo)
     patterns = []
     for i, group in enumerate(robot.servo):
         try:
-            patterns.append(re.compile(group.joints))
+            with warnings.catch_warnings():  # "possible nested set" and the like: not errors
+                warnings.simplefilter("ignore", FutureWarning)
+                patterns.append(re.compile(group.joints))
         except re.error as exc:
             c.add(src, ("servo", i, "joints"), f"invalid regular expression: {exc}")
     for joint in urdf.actuated:
@@ -141,6 +144,8 @@ def _check_contact(c: _Checker, src: YamlSource, loc: Loc, contact: ContactSpec,
         c.name(src, (*loc, "point"), contact.point, set(robot.feet), "foot (planar contact)")
     else:
         c.name(src, (*loc, "point"), contact.point, _point_names(robot), "robot point")
+    if contact.anchor is not None:
+        c.name(src, (*loc, "anchor"), contact.anchor, _point_names(robot), "robot point")
     if not c.name(src, (*loc, "surface"), contact.surface, surfaces, "surface"):
         return
     half = surfaces[contact.surface]
@@ -195,7 +200,8 @@ def _check_task(c: _Checker, src: YamlSource, task: TaskSpec, robot: RobotSpec,
             c.name(src, (*ploc, "costs", "orientation", name), name,
                    links | _point_names(robot) | set(robot.feet), "link or point")
         for name in costs.contact_force:
-            c.name(src, (*ploc, "costs", "contact_force", name), name, used, "contact of this phase")
+            c.name(src, (*ploc, "costs", "contact_force", name), name, used,
+                   "contact of this phase")
         for h, hinge in enumerate(costs.keep_out):
             c.name(src, (*ploc, "costs", "keep_out", h, "point"), hinge.point,
                    _point_names(robot), "robot point")

@@ -74,6 +74,10 @@ class ContactSpec(Spec):
         0.0, description="lower bound of the normal force at each force point [N]"
     )
     at: Vec2 | None = Field(None, description="fixed location (u, v) on the surface [m]")
+    anchor: str | None = Field(
+        None, description="robot point whose location `at`/`region` fixes (planar contacts: "
+        "e.g. the toe); default: the contact point itself, or the sole centre"
+    )
     region: RegionSampling | None = Field(None, description="sampled locations")
     yaw: Finite | None = Field(
         None, description="planar only: sole x axis angle from the surface u axis [rad]"
@@ -226,11 +230,14 @@ class MoveMotion(Spec):
 MOTION_KEYS = ("swing", "rotate_foot", "release", "move")
 
 
+MOTION_MODELS = (SwingMotion, RotateFootMotion, ReleaseMotion, MoveMotion)
+
+
 def _motion_kind(value: object) -> str | None:
     """Pick the motion model by its leading key, so errors name the right fields."""
     if isinstance(value, dict):
         return next((key for key in MOTION_KEYS if key in value), None)
-    for key, cls in zip(MOTION_KEYS, (SwingMotion, RotateFootMotion, ReleaseMotion, MoveMotion)):
+    for key, cls in zip(MOTION_KEYS, MOTION_MODELS, strict=True):
         if isinstance(value, cls):
             return key
     return None
@@ -370,6 +377,14 @@ class SuccessSpec(Spec):
     pelvis_tracking_rms_max: Positive = Field(0.05, description="RMS pelvis tracking error [m]")
 
 
+class ViewSpec(Spec):
+    """Camera for the pictures of plans and runs, aimed at the robot's pelvis."""
+
+    yaw: Finite = Field(125.0, description="camera yaw about world z [deg]")
+    pitch: Finite = Field(-18.0, description="camera pitch, negative looks down [deg]")
+    distance: Positive = Field(2.6, description="distance from the pelvis [m]")
+
+
 class TaskSpec(Spec):
     """A contact-rich behaviour."""
 
@@ -384,3 +399,4 @@ class TaskSpec(Spec):
     controller: ControllerSpec = ControllerSpec()
     success: SuccessSpec = SuccessSpec()
     abort: AbortSpec = AbortSpec()
+    view: ViewSpec = ViewSpec()

@@ -8,6 +8,7 @@ from typing import Any, TypeVar
 
 from pydantic import BaseModel, ValidationError
 
+from contactplan.spec.base import NAME_PATTERN
 from contactplan.spec.errors import Problem, SpecError, closest
 from contactplan.spec.yaml_source import Loc, YamlSource
 
@@ -52,7 +53,13 @@ def _clean_loc(loc: tuple[Any, ...], data: Any) -> Loc:
     """Drop pydantic's union/tag markers so the path is the one the user wrote."""
     cleaned: list[str | int] = []
     node = data
-    for part in loc:
+    for i, part in enumerate(loc):
+        following = loc[i + 1] if i + 1 < len(loc) else None
+        if (isinstance(node, dict) and part in node and following in node
+                and not isinstance(node[part], dict | list)):
+            # a discriminator tag that is also a key of the mapping ('swing' of a swing
+            # motion): the error is about the sibling key that follows, not inside it
+            continue
         if isinstance(node, dict) and part in node:
             cleaned.append(part)
             node = node[part]
@@ -61,7 +68,7 @@ def _clean_loc(loc: tuple[Any, ...], data: Any) -> Loc:
             node = node[part]
         elif isinstance(node, dict | list):
             # a tag or a union member name: skip it unless it is the missing/extra key itself
-            if part is loc[-1]:
+            if following is None:
                 cleaned.append(part)
             continue
         else:
@@ -76,6 +83,8 @@ def _message(error: dict[str, Any]) -> str:
         return "required field is missing"
     if kind == "extra_forbidden":
         return "unknown field"
+    if kind == "string_pattern_mismatch" and error.get("ctx", {}).get("pattern") == NAME_PATTERN:
+        return "not a valid name (letters, digits and '_', not starting with a digit)"
     message = str(error["msg"])
     if message.startswith("Value error, "):
         message = message[len("Value error, "):]
@@ -92,7 +101,9 @@ def validate_source(model: type[M], source: YamlSource) -> M:
         raise SpecError(problems_from(exc, model, source)) from None
 
 
-def problems_from(exc: ValidationError, model: type[BaseModel], source: YamlSource) -> list[Problem]:
+def problems_from(
+    exc: ValidationError, model: type[BaseModel], source: YamlSource
+) -> list[Problem]:
     """One problem per pydantic error, de-duplicated by field path."""
     problems: list[Problem] = []
     seen: set[tuple[Loc, str]] = set()

@@ -9,11 +9,11 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, NoReturn
 
 import yaml
 
-from contactplan.spec.errors import Problem, SpecError
+from contactplan.spec.errors import Problem, SpecError, format_path
 
 MAX_FILE_BYTES = 4 * 1024 * 1024
 MAX_NODES = 200_000
@@ -38,14 +38,54 @@ class YamlSource:
         return None, None
 
     def problem(self, loc: Loc, message: str, suggestion: str | None = None) -> Problem:
-        from contactplan.spec.errors import format_path
-
         line, column = self.where(loc)
         return Problem(str(self.path), format_path(loc), message, line, column, suggestion)
 
 
-def _fail(path: Path, message: str, line: int | None = None, column: int | None = None) -> None:
-    raise SpecError([Problem(str(path), "", message, line, column)])
+def _fail(path: Path, message: str, line: int | None = None, column: int | None = None,
+          loc: Loc = ()) -> NoReturn:
+    raise SpecError([Problem(str(path), format_path(loc), message, line, column)])
+
+
+MAP_TAG = "tag:yaml.org,2002:map"
+SEQ_TAG = "tag:yaml.org,2002:seq"
+MERGE_TAG = "tag:yaml.org,2002:merge"
+
+
+def _mark(node: yaml.Node) -> tuple[int, int]:
+    return node.start_mark.line + 1, node.start_mark.column + 1
+
+
+def _pairs(node: yaml.MappingNode, loc: Loc, path: Path,
+           constructor: yaml.SafeConstructor) -> list[tuple[Any, yaml.Node, yaml.Node]]:
+    """(key, key node, value node) of a mapping after `<<` merges.
+
+    Keys written in the mapping override merged ones (and among merged mappings the first
+    wins), as YAML's merge key specifies; a key written twice in the mapping is an error.
+    The node is left holding only the winning pairs, so an alias to it reads the same.
+    """
+    written_count = sum(1 for key_node, _ in node.value if key_node.tag != MERGE_TAG)
+    constructor.flatten_mapping(node)
+    merged_count = len(node.value) - written_count
+    pairs: dict[Any, tuple[Any, yaml.Node, yaml.Node]] = {}
+    written: dict[Any, int] = {}
+    for index, (key_node, value_node) in enumerate(node.value):
+        if not isinstance(key_node, yaml.ScalarNode):
+            _fail(path, "mapping keys must be plain scalars", *_mark(key_node), loc=loc)
+        key = constructor.construct_object(key_node, deep=True)
+        if not isinstance(key, str | int | float | bool):
+            _fail(path, "mapping keys must be plain scalars", *_mark(key_node), loc=loc)
+        if index < merged_count:
+            if key in pairs:
+                continue  # an earlier merged mapping already gave this key
+        elif key in written:
+            _fail(path, f"duplicate key '{key}' (first given on line {written[key]})",
+                  *_mark(key_node), loc=(*loc, str(key)))
+        else:
+            written[key] = _mark(key_node)[0]
+        pairs[key] = (key, key_node, value_node)
+    node.value = [(key_node, value_node) for _, key_node, value_node in pairs.values()]
+    return list(pairs.values())
 
 
 def _construct(node: yaml.Node, loc: Loc, marks: dict[Loc, tuple[int, int]], path: Path,
@@ -55,20 +95,16 @@ def _construct(node: yaml.Node, loc: Loc, marks: dict[Loc, tuple[int, int]], pat
     if budget[0] < 0:
         _fail(path, f"the document expands to more than {MAX_NODES} values "
                     "(YAML aliases nested too deeply?); refusing to load it")
-    marks.setdefault(loc, (node.start_mark.line + 1, node.start_mark.column + 1))
+    marks.setdefault(loc, _mark(node))
+    if isinstance(node, yaml.MappingNode | yaml.SequenceNode):
+        if node.tag not in (MAP_TAG, SEQ_TAG):
+            _fail(path, f"unsupported YAML tag '{node.tag}' (only plain data is allowed)",
+                  *_mark(node), loc=loc)
     if isinstance(node, yaml.MappingNode):
-        constructor.flatten_mapping(node)
         result: dict[Any, Any] = {}
-        for key_node, value_node in node.value:
-            key = constructor.construct_object(key_node, deep=True)
-            if not isinstance(key, str | int | float | bool) or key is None:
-                _fail(path, "mapping keys must be plain scalars",
-                      key_node.start_mark.line + 1, key_node.start_mark.column + 1)
-            if key in result:
-                _fail(path, f"duplicate key '{key}'",
-                      key_node.start_mark.line + 1, key_node.start_mark.column + 1)
+        for key, key_node, value_node in _pairs(node, loc, path, constructor):
             child = (*loc, str(key))
-            marks[child] = (key_node.start_mark.line + 1, key_node.start_mark.column + 1)
+            marks[child] = _mark(key_node)
             result[key] = _construct(value_node, child, marks, path, budget, constructor)
         return result
     if isinstance(node, yaml.SequenceNode):
@@ -76,7 +112,10 @@ def _construct(node: yaml.Node, loc: Loc, marks: dict[Loc, tuple[int, int]], pat
             _construct(item, (*loc, i), marks, path, budget, constructor)
             for i, item in enumerate(node.value)
         ]
-    return constructor.construct_object(node, deep=True)
+    try:
+        return constructor.construct_object(node, deep=True)
+    except yaml.constructor.ConstructorError as exc:
+        _fail(path, f"unsupported YAML: {exc.problem}", *_mark(node), loc=loc)
 
 
 def load_yaml(path: Path) -> YamlSource:
@@ -99,6 +138,8 @@ def load_yaml(path: Path) -> YamlSource:
         _fail(path, f"not UTF-8 text (byte {exc.start})")
     try:
         node = yaml.compose(text, Loader=yaml.SafeLoader)
+    except RecursionError:
+        _fail(path, "the document is nested too deeply")
     except yaml.MarkedYAMLError as exc:
         mark = exc.problem_mark
         line = mark.line + 1 if mark else None
