@@ -34,7 +34,7 @@ class ServoGroupSpec(Spec):
 class RobotSpec(Spec):
     """A robot: its URDF, named points, feet, hands, sensors and servo gains."""
 
-    name: Name
+    name: Name = Field(description="robot name")
     urdf: str = Field(description="URDF path, relative to this file")
     base_link: str = Field(description="floating-base link (carries the IMU)")
     torso_link: str = Field(description="link whose orientation the torso task controls")

@@ -41,10 +41,10 @@ class RegionSampling(Spec):
     center: Vec2 | None = Field(None, description="rectangle centre (u, v) on the surface [m]")
     size: PositiveVec2 | None = Field(None, description="rectangle extents (u, v) [m]")
     samples: PositiveInt = Field(1, description="number of sampled locations")
-    sampler: Literal["halton"] = "halton"
+    sampler: Literal["halton"] = Field("halton", description="low-discrepancy sequence used")
     skip: Annotated[int, Field(ge=0)] = Field(0, description="Halton points skipped first")
     scramble: bool = Field(False, description="scrambled Halton (deterministic for a seed)")
-    seed: Annotated[int, Field(ge=0)] = 0
+    seed: Annotated[int, Field(ge=0)] = Field(0, description="seed of the scrambling")
 
     @model_validator(mode="after")
     def _name_or_rectangle(self) -> RegionSampling:
@@ -103,14 +103,14 @@ class ContactSpec(Spec):
 class BasePoseSpec(Spec):
     """Floating-base pose: position [m] and roll-pitch-yaw [rad] of the base link."""
 
-    position: Vec3
-    rpy: Vec3 = (0.0, 0.0, 0.0)
+    position: Vec3 = Field(description="base link origin in the world [m]")
+    rpy: Vec3 = Field((0.0, 0.0, 0.0), description="base roll, pitch, yaw (URDF convention) [rad]")
 
 
 class NominalPoseSpec(Spec):
     """A starting point of the pose optimization and the pose its shape cost pulls towards."""
 
-    name: Name | None = None
+    name: Name | None = Field(None, description="a label for people; not referred to")
     base: BasePoseSpec | None = Field(
         None, description="base pose; default: that of `like` or of the previous phase"
     )
@@ -130,11 +130,11 @@ class NominalPoseSpec(Spec):
 class HingeCostSpec(Spec):
     """Geometry cost r(x) = 0 for x >= 0, x^2 for x < 0 on a robot point's world coordinate."""
 
-    point: str
-    axis: Axis
+    point: str = Field(description="robot point whose world coordinate is bounded")
+    axis: Axis = Field(description="world axis of the coordinate")
     min: Finite | None = Field(None, description="keep the coordinate above this [m]")
     max: Finite | None = Field(None, description="keep the coordinate below this [m]")
-    weight: NonNegative = 100.0
+    weight: NonNegative = Field(100.0, description="weight of the squared excess [1/m^2]")
 
     @model_validator(mode="after")
     def _a_bound(self) -> HingeCostSpec:
@@ -146,7 +146,7 @@ class HingeCostSpec(Spec):
 class CollisionCostSpec(Spec):
     """Hinge on the signed distance between robot collision spheres and environment bodies."""
 
-    weight: NonNegative = 1000.0
+    weight: NonNegative = Field(1000.0, description="weight of the squared distance deficit")
     margin: NonNegative = Field(0.01, description="distance below which the cost starts [m]")
 
 
@@ -161,8 +161,12 @@ class CostsSpec(Spec):
     contact_force: dict[str, NonNegative] = Field(
         default_factory=dict, description="contact point -> weight on its squared force [1/N^2]"
     )
-    keep_out: list[HingeCostSpec] = Field(default_factory=list)
-    collision: CollisionCostSpec | None = CollisionCostSpec()
+    keep_out: list[HingeCostSpec] = Field(
+        default_factory=list, description="hinge costs r(x) on robot point coordinates"
+    )
+    collision: CollisionCostSpec | None = Field(
+        CollisionCostSpec(), description="robot-environment collision cost; null: none"
+    )
 
 
 class TorqueLimitPolicySpec(Spec):
@@ -173,7 +177,9 @@ class TorqueLimitPolicySpec(Spec):
         alias="raise",
         description="cost path (e.g. 'orientation.utorso' or 'nominal') -> factor",
     )
-    attempts: Annotated[int, Field(ge=0)] = 2
+    attempts: Annotated[int, Field(ge=0)] = Field(
+        2, description="re-optimizations at most; attempt k multiplies the weights by factor^k"
+    )
 
 
 # --- phases -------------------------------------------------------------------------------
@@ -182,11 +188,17 @@ class TorqueLimitPolicySpec(Spec):
 class PhaseSpec(Spec):
     """A stage of the behaviour with a fixed contact mode."""
 
-    name: Name
-    contacts: list[ContactSpec] = Field(min_length=1)
-    nominal: list[NominalPoseSpec] = Field(min_length=1)
-    costs: CostsSpec = CostsSpec()
-    on_torque_limit: TorqueLimitPolicySpec = TorqueLimitPolicySpec()
+    name: Name = Field(description="phase name, used by transitions, `like` and the logs")
+    contacts: list[ContactSpec] = Field(
+        min_length=1, description="the contact mode: every contact held during the phase"
+    )
+    nominal: list[NominalPoseSpec] = Field(
+        min_length=1, description="nominal poses; each is a separate start of every sample"
+    )
+    costs: CostsSpec = Field(CostsSpec(), description="pose cost C_p of the phase's poses")
+    on_torque_limit: TorqueLimitPolicySpec = Field(
+        TorqueLimitPolicySpec(), description="re-optimization when a torque limit is exceeded"
+    )
     hold: NonNegative = Field(1.0, description="time to hold the phase's pose on arrival [s]")
 
 
@@ -199,32 +211,34 @@ class SwingMotion(Spec):
     swing: str = Field(description="foot or robot point that moves")
     clearance: NonNegative = Field(0.08, description="apex height above the straight path [m]")
     lift: NonNegative = Field(0.03, description="initial lift along the surface normal [m]")
-    duration: Positive = 3.0
-    touchdown: Literal["soft", "hard"] = "hard"
+    duration: Positive = Field(3.0, description="swing time, lift-off to planned touchdown [s]")
+    touchdown: Literal["soft", "hard"] = Field(
+        "hard", description="soft: toe up, heel first, compliant ankle; hard: sole flat"
+    )
     toe_up: NonNegative = Field(0.1, description="soft touchdown: toe-up tilt [rad]")
 
 
 class RotateFootMotion(Spec):
     """Rotate a loaded foot on its toe: toe down (heel up), yaw, toe up (heel down)."""
 
-    rotate_foot: str
+    rotate_foot: str = Field(description="foot that turns (in contact in both phases)")
     heel_lift: NonNegative = Field(0.05, description="heel lift at the toe-down step [m]")
-    duration: Positive = 3.0
+    duration: Positive = Field(3.0, description="time of the three steps together [s]")
 
 
 class ReleaseMotion(Spec):
     """Remove a contact: unload it, then move the point away along the surface normal."""
 
-    release: str
+    release: str = Field(description="contact point that leaves (in contact in `from`)")
     retreat: NonNegative = Field(0.05, description="distance moved off the surface [m]")
-    duration: Positive = 2.0
+    duration: Positive = Field(2.0, description="time to move off the surface [s]")
 
 
 class MoveMotion(Spec):
     """Move the whole body to the next phase's planned pose (smooth interpolation)."""
 
-    move: Literal["pose"] = "pose"
-    duration: Positive = 3.0
+    move: Literal["pose"] = Field("pose", description="whole-body move to the next phase's pose")
+    duration: Positive = Field(3.0, description="time of the move [s]")
 
 
 MOTION_KEYS = ("swing", "rotate_foot", "release", "move")
@@ -278,9 +292,11 @@ class AbortSpec(Spec):
 class TransitionSpec(Spec):
     """How to get from one phase's pose to the next's."""
 
-    from_: str = Field(alias="from")
-    to: str
-    motions: list[Motion] = Field(default_factory=lambda: [MoveMotion()])
+    from_: str = Field(alias="from", description="phase the transition leaves")
+    to: str = Field(description="phase it reaches (the one right after `from`)")
+    motions: list[Motion] = Field(
+        default_factory=lambda: [MoveMotion()], description="motions, run one after the other"
+    )
     shift: Positive = Field(
         2.0, description="time to move onto the planned support pose before a contact lifts [s]"
     )
@@ -288,9 +304,11 @@ class TransitionSpec(Spec):
         2.5, description="time to move from the support pose to the next phase's pose [s] "
         "(when no 'move' motion is given)"
     )
-    done_when: DoneWhenSpec = DoneWhenSpec()
+    done_when: DoneWhenSpec = Field(
+        DoneWhenSpec(), description="conditions for entering `to`, checked after the motions"
+    )
     timeout: Positive = Field(30.0, description="time after which the transition aborts [s]")
-    on_abort: Literal["hold"] = "hold"
+    on_abort: Literal["hold"] = Field("hold", description="after a timeout: hold the pose")
 
 
 # --- controller ---------------------------------------------------------------------------
@@ -299,20 +317,34 @@ class TransitionSpec(Spec):
 class TaskGainSpec(Spec):
     """Weight and PD gains of one task of the online pose optimization (Eq. 6)."""
 
-    weight: NonNegative
-    kp: NonNegative
-    kd: NonNegative
+    weight: NonNegative = Field(description="task weight w_i")
+    kp: NonNegative = Field(description="position error gain [1/s]")
+    kd: NonNegative = Field(description="velocity error gain [-]")
 
 
 class ControllerTasksSpec(Spec):
     """The paper's Table I."""
 
-    joints: TaskGainSpec = TaskGainSpec(weight=0.05, kp=2.0, kd=0.9)
-    pelvis_position: TaskGainSpec = TaskGainSpec(weight=0.05, kp=4.0, kd=0.9)
-    foot_position: TaskGainSpec = TaskGainSpec(weight=500.0, kp=4.0, kd=0.9)
-    hand_position: TaskGainSpec = TaskGainSpec(weight=50.0, kp=4.0, kd=0.9)
-    com_position: TaskGainSpec = TaskGainSpec(weight=5.0, kp=2.0, kd=0.9)
-    torso_orientation: TaskGainSpec = TaskGainSpec(weight=500.0, kp=2.0, kd=0.0)
+    joints: TaskGainSpec = Field(
+        TaskGainSpec(weight=0.05, kp=2.0, kd=0.9), description="joint angles to the reference"
+    )
+    pelvis_position: TaskGainSpec = Field(
+        TaskGainSpec(weight=0.05, kp=4.0, kd=0.9), description="pelvis position"
+    )
+    foot_position: TaskGainSpec = Field(
+        TaskGainSpec(weight=500.0, kp=4.0, kd=0.9),
+        description="feet (planar contacts): position and orientation",
+    )
+    hand_position: TaskGainSpec = Field(
+        TaskGainSpec(weight=50.0, kp=4.0, kd=0.9),
+        description="every point contact (hands, wrists, pelvis on a seat...): position",
+    )
+    com_position: TaskGainSpec = Field(
+        TaskGainSpec(weight=5.0, kp=2.0, kd=0.9), description="centre of mass position"
+    )
+    torso_orientation: TaskGainSpec = Field(
+        TaskGainSpec(weight=500.0, kp=2.0, kd=0.0), description="torso link orientation"
+    )
 
 
 class EstimatorSpec(Spec):
@@ -340,8 +372,10 @@ class ControllerSpec(Spec):
 
     dt: Positive = Field(0.001, description="control period [s]")
     regularization: NonNegative = Field(0.005, description="w_d on ||B qdot||^2")
-    tasks: ControllerTasksSpec = ControllerTasksSpec()
-    estimator: EstimatorSpec = EstimatorSpec()
+    tasks: ControllerTasksSpec = Field(
+        ControllerTasksSpec(), description="weights and gains of the QP tasks (Table I)"
+    )
+    estimator: EstimatorSpec = Field(EstimatorSpec(), description="pelvis state estimator")
     settle: NonNegative = Field(1.0, description="settling time before the first phase [s]")
 
 
@@ -388,15 +422,20 @@ class ViewSpec(Spec):
 class TaskSpec(Spec):
     """A contact-rich behaviour."""
 
-    name: Name
-    description: str = ""
+    name: Name = Field(description="task name, written into plans and logs")
+    description: str = Field("", description="free text for people")
     robot: str = Field(description="robot file, relative to this file")
     environment: str = Field(description="environment file, relative to this file")
-    phases: list[PhaseSpec] = Field(min_length=1)
-    transitions: list[TransitionSpec] = Field(default_factory=list)
-    connectivity: ConnectivitySpec = ConnectivitySpec()
-    planner: PlannerSpec = PlannerSpec()
-    controller: ControllerSpec = ControllerSpec()
-    success: SuccessSpec = SuccessSpec()
-    abort: AbortSpec = AbortSpec()
+    phases: list[PhaseSpec] = Field(min_length=1, description="the stages, in order")
+    transitions: list[TransitionSpec] = Field(
+        default_factory=list,
+        description="from each phase to the next; a phase without one gets a plain move",
+    )
+    connectivity: ConnectivitySpec = Field(
+        ConnectivitySpec(), description="pose-sequence cost C_c between consecutive poses"
+    )
+    planner: PlannerSpec = Field(PlannerSpec(), description="offline pose optimization")
+    controller: ControllerSpec = Field(ControllerSpec(), description="online controller")
+    success: SuccessSpec = Field(SuccessSpec(), description="what must hold at the end")
+    abort: AbortSpec = Field(AbortSpec(), description="when to stop in a safe hold")
     view: ViewSpec = ViewSpec()

@@ -50,6 +50,7 @@ def _fail(path: Path, message: str, line: int | None = None, column: int | None 
 MAP_TAG = "tag:yaml.org,2002:map"
 SEQ_TAG = "tag:yaml.org,2002:seq"
 MERGE_TAG = "tag:yaml.org,2002:merge"
+NULL_TAG = "tag:yaml.org,2002:null"
 
 
 def _mark(node: yaml.Node) -> tuple[int, int]:
@@ -147,7 +148,7 @@ def load_yaml(path: Path) -> YamlSource:
         _fail(path, f"invalid YAML: {exc.problem}", line, column)
     except yaml.YAMLError as exc:
         _fail(path, f"invalid YAML: {exc}")
-    if node is None:
+    if node is None or (isinstance(node, yaml.ScalarNode) and node.tag == NULL_TAG):
         _fail(path, "the file is empty")
     marks: dict[Loc, tuple[int, int]] = {}
     try:
