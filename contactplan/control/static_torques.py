@@ -2,18 +2,25 @@
 
 The plan's torques hold only at the planned poses with the planned contacts; while a foot
 swings or a contact is released the support set differs, and a leg in the air must not be
-commanded its stance torques. So the best force distribution (the planner's own LP) is
-recomputed at the desired pose for the contacts that carry the robot now, at a modest rate,
-and low-pass filtered so a change of support blends in instead of jumping.
+commanded its stance torques. So a force distribution is recomputed at the desired pose for
+the contacts that carry the robot now, at a modest rate, and low-pass filtered so a change of
+support blends in instead of jumping.
 """
 
 from __future__ import annotations
 
 import numpy as np
+import placo
 
 from contactplan.control.reference import PlannedContact
 from contactplan.model.robot import RobotModel
-from contactplan.plan.forces import ContactBoxes, min_torque_ratio
+
+
+def _expr(a: np.ndarray, b: np.ndarray) -> placo.Expression:
+    e = placo.Expression()
+    e.A = np.atleast_2d(a)
+    e.b = np.atleast_1d(b)
+    return e
 
 
 class StaticTorques:
@@ -31,32 +38,61 @@ class StaticTorques:
         self.failures = 0
 
     def solve(self, q: np.ndarray, contacts: list[PlannedContact]) -> np.ndarray | None:
-        """The torque-optimal static torques at q with these contacts (None if infeasible)."""
+        """Static torques at q for the least-effort force distribution (None if infeasible).
+
+        Among the forces that balance the base within the friction boxes, take the smallest,
+        with tangential components weighted ten times the normal ones: commanding internal
+        squeezing between contacts (which a min-torque-ratio optimum happily contains) would
+        make the joints push the robot along its contacts.
+        """
         robot = self.robot
         robot.update(q)
         gravity = robot.gravity(q)
         points = [p for c in contacts for p in c.points]
         if not points:
             return gravity[6:].copy()
-        jt = np.zeros((robot.nv, 3 * len(points)))
+        m = len(points)
+        jt = np.zeros((robot.nv, 3 * m))
+        frames = np.zeros((m, 3, 3))  # rows: normal, tangent u, tangent v
         for k, point in enumerate(points):
             jt[:, 3 * k : 3 * k + 3] = robot.jacobian(point["frame"])[:3].T
-        boxes = ContactBoxes(
-            np.array([p["normal"] for p in points]),
-            np.array([p["tangents"][0] for p in points]),
-            np.array([p["tangents"][1] for p in points]),
-            np.array([p["mu"] for p in points]),
-            np.array([p["force_max"] for p in points]),
-            np.array([p["force_min"] for p in points]),
-        )
-        solution = min_torque_ratio(jt[:6], gravity[:6], jt[6:], gravity[6:], robot.effort,
-                                    boxes, refine=False)
-        if not solution.ok:
-            return None
-        self.forces = {}
+            frames[k] = [point["normal"], point["tangents"][0], point["tangents"][1]]
+        problem = placo.Problem()
+        local = problem.add_variable(3 * m)  # forces in each contact's (n, u, v) frame
+        rotation = np.zeros((3 * m, 3 * m))
+        for k in range(m):
+            rotation[3 * k : 3 * k + 3, 3 * k : 3 * k + 3] = frames[k].T  # world = R^T local
+        base = jt[:6] @ rotation
+        problem.add_constraint(_expr(base, -gravity[:6]) == 0)
+        rows_low, rows_up, rows_t, bounds = [], [], [], []
         for k, point in enumerate(points):
-            self.forces[point["frame"]] = solution.forces[k]
-        return np.asarray(solution.torques)
+            n, u, v = 3 * k, 3 * k + 1, 3 * k + 2
+            row = np.zeros(3 * m)
+            row[n] = -1.0
+            rows_low.append(row.copy())
+            bounds.append(point["force_min"])
+            row[n] = 1.0
+            rows_up.append(row.copy())
+            for t in (u, v):
+                for sign in (1.0, -1.0):
+                    r = np.zeros(3 * m)
+                    r[t], r[n] = sign, -point["mu"]
+                    rows_t.append(r)
+        a = np.vstack(rows_low + rows_up + rows_t)
+        b = np.concatenate([np.array(bounds),
+                            -np.array([p["force_max"] for p in points]),
+                            np.zeros(len(rows_t))])
+        problem.add_constraint(_expr(a, b) <= 0)
+        weights = np.tile([1.0, 10.0, 10.0], m) / (robot.mass * 9.81)
+        problem.add_constraint(_expr(np.diag(weights), np.zeros(3 * m)) == 0).configure(
+            "soft", 1.0)
+        try:
+            problem.solve()
+        except RuntimeError:
+            return None
+        forces = rotation @ np.asarray(local.value)
+        self.forces = {p["frame"]: forces[3 * k : 3 * k + 3] for k, p in enumerate(points)}
+        return gravity[6:] - jt[6:] @ forces
 
     def update(self, q: np.ndarray, contacts: list[PlannedContact],
                fallback: np.ndarray) -> np.ndarray:

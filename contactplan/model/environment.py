@@ -194,7 +194,7 @@ class Body:
             length=spec.length,
             friction=spec.friction,
             obstacle=spec.obstacle,
-            color=tuple(spec.color),  # type: ignore[arg-type]
+            color=spec.color,
         )
 
     def signed_distance(self, points: ArrayLike) -> tuple[FloatArray, FloatArray]:
@@ -380,12 +380,13 @@ class Environment:
             group = [b for b in self.bodies.values() if b.shape == shape]
             if not group:
                 continue
+            params: tuple[FloatArray, ...]
             if shape == "box":
-                params: tuple[FloatArray, ...] = (np.array([0.5 * b.size for b in group]),)  # type: ignore[operator]
+                params = (0.5 * np.array([b.size for b in group], dtype=float),)
             elif shape == "cylinder":
                 params = (
                     np.array([b.radius for b in group], dtype=float),
-                    np.array([0.5 * b.length for b in group], dtype=float),  # type: ignore[operator]
+                    0.5 * np.array([b.length for b in group], dtype=float),
                 )
             else:
                 params = (np.array([b.radius for b in group], dtype=float),)

@@ -118,6 +118,7 @@ class PostureOptimizer:
         self.spheres = spheres
         self.settings = settings or PostureSettings()
         self.weight = robot.mass * GRAVITY
+        self._scale = 1.0
 
     # --- one QP --------------------------------------------------------------------------
 
@@ -211,8 +212,8 @@ class PostureOptimizer:
         qj = q[7:]
         qp.add_constraint(_expr(joints, qj - robot.q_max) <= 0)
         qp.add_constraint(_expr(-joints, robot.q_min - qj) <= 0)
-        step = np.full(robot.nv, s.step_joint)
-        step[:3] = s.step_base
+        step = np.full(robot.nv, s.step_joint * self._scale)
+        step[:3] = s.step_base * self._scale
         eye = blocks.on_dq(np.eye(robot.nv))
         qp.add_constraint(_expr(eye, -step) <= 0)
         qp.add_constraint(_expr(-eye, -step) <= 0)
@@ -323,7 +324,10 @@ class PostureOptimizer:
         history: list[float] = []
         converged = False
         iteration = 0
+        scale = 1.0  # trust-region factor on the step bounds
+        stalled = 0
         for iteration in range(1, s.max_iterations + 1):
+            self._scale = scale
             try:
                 dq, forces = self._qp(problem, q, soft_equalities=False)
             except RuntimeError:
@@ -334,6 +338,12 @@ class PostureOptimizer:
                     break  # no step exists from here: the verdict on this pose says why
             q = self.robot.integrate(q, dq)
             size = float(np.max(np.abs(dq)))
+            # hinge costs switch on and off between iterations and can make the steps cycle:
+            # when the step stops shrinking, shrink the trust region so the iterates settle
+            stalled = stalled + 1 if history and size > 0.7 * history[-1] else 0
+            if stalled >= 3:
+                scale = max(scale * 0.5, 1e-3)
+                stalled = 0
             history.append(size)
             if size < s.tolerance:
                 converged = True

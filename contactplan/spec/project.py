@@ -186,6 +186,9 @@ def _check_task(c: _Checker, src: YamlSource, task: TaskSpec, robot: RobotSpec,
             nloc: Loc = (*ploc, "nominal", n)
             if nominal.like is not None:
                 c.name(src, (*nloc, "like"), nominal.like, phase_names, "earlier phase")
+            elif p == 0 and nominal.base is None:
+                c.add(src, nloc, "a nominal pose of the first phase needs a 'base' pose "
+                                 "(there is no earlier phase to take it from)")
             for name, value in nominal.joints.items():
                 if not c.name(src, (*nloc, "joints", name), name, joints, "joint"):
                     continue

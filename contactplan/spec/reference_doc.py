@@ -26,15 +26,24 @@ from contactplan.spec.robot import RobotSpec
 from contactplan.spec.task import TaskSpec
 
 ROOTS: tuple[tuple[str, type[BaseModel], str], ...] = (
-    ("Task file", TaskSpec,
-     "A task file declares the behaviour: phases with their contacts, nominal poses and costs, "
-     "the transitions between them, the controller settings and the success criteria."),
-    ("Robot file", RobotSpec,
-     "A robot file (`robots/<name>/robot.yaml`) names the URDF frames a task may use, the "
-     "feet and hands, and the servo gains."),
-    ("Environment file", EnvironmentSpec,
-     "An environment file lists the fixed primitive bodies, the ground and named regions "
-     "on their surfaces."),
+    (
+        "Task file",
+        TaskSpec,
+        "A task file declares the behaviour: phases with their contacts, nominal poses and costs, "
+        "the transitions between them, the controller settings and the success criteria.",
+    ),
+    (
+        "Robot file",
+        RobotSpec,
+        "A robot file (`robots/<name>/robot.yaml`) names the URDF frames a task may use, the "
+        "feet and hands, and the servo gains.",
+    ),
+    (
+        "Environment file",
+        EnvironmentSpec,
+        "An environment file lists the fixed primitive bodies, the ground and named regions "
+        "on their surfaces.",
+    ),
 )
 
 HEADER = """\
@@ -273,8 +282,13 @@ def _table(model: type[BaseModel]) -> list[str]:
         if kind.nullable and not info.is_required() and info.default is not None:
             type_text += " or null"
         key = f"`{info.alias or name}`"
-        cells = [key, type_text, ", ".join(kind.constraints), _default(info),
-                 info.description or ""]
+        cells = [
+            key,
+            type_text,
+            ", ".join(kind.constraints),
+            _default(info),
+            info.description or "",
+        ]
         rows.append("| " + " | ".join(_cell(c) for c in cells) + " |")
     return rows
 
