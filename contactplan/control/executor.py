@@ -140,7 +140,8 @@ class Executor:
             support = self._support(support_names, self.fsm.segment.phase)
             theta_d, thetadot_d = self.qp.step(
                 reference, estimate.position, estimate.orientation, estimate.velocity,
-                sensors.imu_angular_velocity, {c.frame for c in support})
+                sensors.imu_angular_velocity,
+                {c.frame for c in support} | self.reference.planted)
             t2 = time.perf_counter()
             tau_d = self.statics.update(self.qp.q, support, reference.torques)
             command = self.servo.command(theta_d, thetadot_d, tau_d, sensors.q, sensors.dq,

@@ -16,7 +16,7 @@ import numpy as np
 import pinocchio as pin
 import placo
 
-from contactplan.model.robot import RobotModel, rotation_from_quat
+from contactplan.model.robot import RobotModel
 from contactplan.spec.task import ControllerSpec, TaskGainSpec
 
 
@@ -56,7 +56,7 @@ class OnlinePoseOptimizer:
         self.solver = placo.KinematicsSolver(self.wrapper)
         self.solver.mask_fbase(False)
         self.solver.enable_joint_limits(True)
-        self.solver.enable_velocity_limits(False)
+        self.solver.enable_velocity_limits(True)  # the URDF's joint speed limits
         self.solver.dt = self.dt
         g = spec.tasks
         self.joints_task = self.solver.add_joints_task()
@@ -118,10 +118,11 @@ class OnlinePoseOptimizer:
         q = self.q
         q[:3] = base_position
         q[3:7] = base_orientation_xyzw
-        rot = rotation_from_quat(base_orientation_xyzw)
-        v = self.qdot.copy()
-        v[:3] = rot.T @ base_velocity
-        v[3:6] = base_angular_velocity_local
+        # xdot comes from the previous solution's qdot, base included: the QP's base motion is
+        # tied to its joint motion by the contact constraints, so mixing in the estimator's
+        # base velocity would make the kd terms see motions that were never commanded and
+        # ring; positions (x) are the feedback, from the estimator.
+        v = self.qdot
         robot = self.robot
         robot.update(q)
         self.wrapper.state.q = q

@@ -29,6 +29,7 @@ from contactplan.spec.task import (
 
 TOUCHDOWN_TIME = 0.8  # s of guarded descent (and compliant-ankle settling) after a swing
 SEARCH_DEPTH = 0.03  # m a landing foot may descend below its planned location to find contact
+APPROACH_DISTANCE = 0.05  # m off the surface from which a new contact comes in
 TOUCH_FORCE_SHARE = 0.05  # share of the robot's weight that makes a foot count as landed
 
 
@@ -190,6 +191,7 @@ class ReferenceGenerator:
         self.touch_force = TOUCH_FORCE_SHARE * robot.mass * 9.81
         self._landed: dict[tuple[int, str], np.ndarray] = {}
         self._landed_at: dict[tuple[int, str], float] = {}
+        self.planted: set[str] = set()  # unloaded contacts still held in place this tick
 
     def _keyframe_pose(self, segment: Segment, label: str) -> PlannedPose:
         if label == "a":
@@ -224,6 +226,7 @@ class ReferenceGenerator:
         points = {c.frame: self._target(pose, c.frame, c.kind) for c in pose.contacts.values()}
         z = np.zeros_like(pose.q[7:])
         self._shift(points)
+        self.planted = set()
         ref = Reference(pose.q[7:].copy(), z, pose.q[:3].copy(), np.zeros(3), pose.com.copy(),
                         np.zeros(3), pose.torso_rotation, points, pose.torques.copy())
         return ref, list(pose.contacts), set()
@@ -237,6 +240,7 @@ class ReferenceGenerator:
     def transition(self, segment: Segment, t: float) -> tuple[Reference, list[str], set[str]]:
         """Reference, support contacts (names) and compliant feet at time t of a transition."""
         a, b = self.poses[segment.phase], self.poses[segment.phase + 1]
+        self.planted = set()
         joints, joint_rate, pelvis, pelvis_rate, com, com_rate, torso, torques = self._body(
             segment, t)
         names = list(dict.fromkeys(list(a.contacts) + list(b.contacts)))
@@ -289,10 +293,12 @@ class ReferenceGenerator:
                     points[frame] = self._target(a, frame, kind)
                 if not body_done:
                     support.append(name)
-            else:  # a new contact: approach its planned location with the body
+            else:  # a new contact: approach it from off its surface, with the body
                 local = min(max(t - segment.body[0], 0.0), segment.body[1] - segment.body[0])
                 duration = segment.body[1] - segment.body[0]
-                position, rate = blend(pa, pb, local, duration)
+                normal = b.contacts[name].normal
+                position, rate = swing_path(pa, pb, normal, normal, APPROACH_DISTANCE, 0.0,
+                                            local, duration)
                 rotation = slerp(ra, rb, local, duration) if kind == "planar" else None
                 points[frame] = PointTarget(position, rate, rotation,
                                             "foot_position" if kind == "planar" else
@@ -326,8 +332,11 @@ class ReferenceGenerator:
         pa = pa + self.offsets.get(frame, np.zeros(3)) if (segment.phase, frame) not in \
             self._landed else pa
         if t < window.start:
-            # with a support pose the body leaves this contact unloaded before it lifts
+            # with a support pose the body leaves this contact unloaded before it lifts; it
+            # stays planted (a hard task) until the swing starts
             loaded = contact.name in a.contacts and self.supports[segment.phase] is None
+            if contact.name in a.contacts:
+                self.planted.add(frame)
             return PointTarget(pa.copy(), rotation=ra if planar else None, gains=gains), \
                 loaded, False
         duration = window.end - window.start

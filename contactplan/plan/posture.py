@@ -131,6 +131,7 @@ class PostureOptimizer:
         m = len(force_frames)
         blocks = _Blocks(robot.nv, m)
         qp = placo.Problem()
+        qp.regularization = 1e-12  # placo's default (1e-8) on forces in newtons biases poses
         x = qp.add_variable(blocks.n)
         hard = "soft" if soft_equalities else "hard"
         hard_weight = 1e6
@@ -318,7 +319,6 @@ class PostureOptimizer:
         started = time.perf_counter()
         q = (problem.q_nominal if q0 is None else q0).copy()
         q[7:] = np.clip(q[7:], self.robot.q_min, self.robot.q_max)
-        self._nominal_rotation(problem, next(iter(problem.costs.orientation), "universe"))
         forces = np.zeros((sum(len(c.force_frames) for c in problem.contacts), 3))
         failures = 0
         history: list[float] = []
