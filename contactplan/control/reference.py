@@ -192,6 +192,9 @@ class ReferenceGenerator:
         self._landed: dict[tuple[int, str], np.ndarray] = {}
         self._landed_at: dict[tuple[int, str], float] = {}
         self.planted: set[str] = set()  # unloaded contacts still held in place this tick
+        self._keep: dict[tuple[int, str], tuple[np.ndarray, ...]] = {}
+        self.rotation_offsets: dict[str, np.ndarray] = {}
+        self._carried: set[tuple[int, str]] = set()
 
     def _keyframe_pose(self, segment: Segment, label: str) -> PlannedPose:
         if label == "a":
@@ -280,13 +283,17 @@ class ReferenceGenerator:
                 points[frame] = self._rotate(window, a, b, contact, t)
                 support.append(name)
             elif name in a.contacts and name in b.contacts:
-                ka, kb, local, duration = self._interval(segment, t)
-                (qa, wa), (qb, wb) = ka.frames[frame], kb.frames[frame]
-                position, rate = blend(qa, qb, local, duration)
-                rotation = slerp(wa, wb, local, duration) if kind == "planar" else None
-                points[frame] = PointTarget(position, rate, rotation,
+                # a kept contact stays where it is: the plan may place it a little elsewhere
+                # in the next phase, but sliding a loaded contact is not a motion we command
+                key = (segment.phase, frame)
+                carried = key in self._carried  # the offsets already hold this location
+                points[frame] = PointTarget((pb if carried else pa).copy(), np.zeros(3),
+                                            (rb if carried else ra).copy()
+                                            if kind == "planar" else None,
                                             "foot_position" if kind == "planar" else
                                             "hand_position")
+                if not carried:
+                    self._keep[key] = (pa, pb, ra, rb)
                 support.append(name)
             elif name in a.contacts:  # dropped without a release motion: follows the body
                 if not body_started:
@@ -305,6 +312,14 @@ class ReferenceGenerator:
                                             "hand_position")
                 if body_done:
                     support.append(name)
+        for (phase, frame), (pa_, pb_, ra_, rb_) in list(self._keep.items()):
+            if phase == segment.phase and t >= segment.duration - 1e-9:
+                # carry the kept location into the next phase's targets (once)
+                self.offsets[frame] = self.offsets.get(frame, np.zeros(3)) + (pa_ - pb_)
+                turn = self.rotation_offsets.get(frame, np.eye(3))
+                self.rotation_offsets[frame] = turn @ ra_ @ rb_.T
+                del self._keep[(phase, frame)]
+                self._carried.add((phase, frame))
         swinging = {w.motion.swing for w in segment.windows if isinstance(w.motion, SwingMotion)}
         self._shift(points, skip={a.contacts.get(n, b.contacts.get(n)).frame for n in swinging
                                   if n in a.contacts or n in b.contacts})
@@ -317,6 +332,9 @@ class ReferenceGenerator:
         for frame, offset in self.offsets.items():
             if frame in points and frame not in skip:
                 points[frame].position = points[frame].position + offset
+                turn = self.rotation_offsets.get(frame)
+                if turn is not None and points[frame].rotation is not None:
+                    points[frame].rotation = turn @ points[frame].rotation
 
     def _swing(self, segment: Segment, window: Window, a: PlannedPose, b: PlannedPose,
                contact: PlannedContact, t: float) -> tuple[PointTarget, bool, bool]:

@@ -8,7 +8,7 @@ torso_link: utorso
 
 points:
   pelvis_bottom: pelvis_bottom   # centre of the pelvis box bottom face (seat contact)
-  chest: chest                   # centre of the torso box front face, 0.35 m above utorso
+  chest: chest                   # torso box front face, 0.20 m above utorso (lower chest)
   l_wrist: l_wrist               # underside of the forearm, 3 cm before the wrist joint
   r_wrist: r_wrist
   l_forearm: l_forearm           # underside of the forearm, mid way elbow-wrist
@@ -39,10 +39,11 @@ hands:
   r_hand: r_hand_mount
 
 # Gains that held a static stand in PyBullet at 1 kHz (shared/reference/emulator_notes.md).
-# The ankles get a lower Kd: an unloaded foot is light (about 0.013 kg m^2 about the ankle
-# roll axis), and explicit damping at 1 kHz is unstable once Kd dt / I > 2 (30 gives 2.3).
+# The ankles get a much lower Kd: an unloaded foot is light, and explicit damping at 1 kHz is
+# unstable once Kd dt / I > 2. Measured: Kd 10 on the ankle roll of a foot in the air rings
+# at 500 Hz (so its effective inertia is below 0.005 kg m^2); Kd 4 is stable and still damps.
 servo:
-  - {joints: "[lr]_leg_ak[xy]", kp: 3000.0, kd: 10.0}
+  - {joints: "[lr]_leg_ak[xy]", kp: 2500.0, kd: 4.0}
   - {joints: "back_bk[xyz]|[lr]_leg_.*", kp: 3000.0, kd: 30.0}
   - {joints: "[lr]_arm_(shz|shx|ely|elx)", kp: 300.0, kd: 3.0}
   - {joints: "[lr]_arm_(uwy|mwx|lwy)|neck_ay", kp: 30.0, kd: 0.3}
