@@ -144,6 +144,7 @@ class Executor:
                 {c.frame for c in support} | self.reference.planted)
             t2 = time.perf_counter()
             tau_d = self.statics.update(self.qp.q, support, reference.torques)
+            self._comply(support)
             command = self.servo.command(theta_d, thetadot_d, tau_d, sensors.q, sensors.dq,
                                          sensors.tau, compliant)
             t3 = time.perf_counter()
@@ -181,6 +182,20 @@ class Executor:
         return ExecutionResult(self.fsm.finished, self.fsm.aborted, self.fsm.entered,
                                self.fsm.events, sensors.time, time.perf_counter() - started,
                                self.timings, errors)
+
+    def _comply(self, support: list) -> None:
+        """Feed the feet's force errors back into their targets (see ReferenceGenerator)."""
+        feet = {}
+        desired = {}
+        for contact in support:
+            if contact.kind != "planar":
+                continue
+            force = sum(float(np.asarray(contact.normal) @ self.statics.forces.get(p["frame"],
+                                                                                np.zeros(3)))
+                        for p in contact.points)
+            feet[contact.name] = (contact.frame, np.asarray(contact.normal))
+            desired[contact.name] = force
+        self.reference.comply(feet, desired, self.dt)
 
     def _safe_hold(self) -> tuple[Reference, list[str], set[str]]:
         """Freeze the desired pose where the controller is now, keeping current contacts."""

@@ -16,7 +16,7 @@ import numpy as np
 import pinocchio as pin
 import placo
 
-from contactplan.model.robot import RobotModel
+from contactplan.model.robot import RobotModel, rotation_from_quat
 from contactplan.spec.task import ControllerSpec, TaskGainSpec
 
 
@@ -116,8 +116,10 @@ class OnlinePoseOptimizer:
         """
         dt = self.dt
         q = self.q
-        q[:3] = base_position
-        q[3:7] = base_orientation_xyzw
+        measured_pelvis = np.asarray(base_position)
+        if self.spec.base_feedback == "reset":
+            q[:3] = base_position
+            q[3:7] = base_orientation_xyzw
         # xdot comes from the previous solution's qdot, base included: the QP's base motion is
         # tied to its joint motion by the contact constraints, so mixing in the estimator's
         # base velocity would make the kd terms see motions that were never commanded and
@@ -141,8 +143,11 @@ class OnlinePoseOptimizer:
         # pelvis
         base_frame = robot.spec.base_link if robot.spec else "pelvis"
         jac = robot.jacobian(base_frame)
-        self.pelvis_task.target_world = target(g.pelvis_position, q[:3], reference.pelvis,
-                                               jac[:3] @ v, reference.pelvis_velocity)
+        # the pelvis task closes the loop on the estimated pelvis: its error is measured, its
+        # correction moves the internal model (and so the joints)
+        self.pelvis_task.target_world = q[:3] + dt * (
+            g.pelvis_position.kp * (reference.pelvis - measured_pelvis)
+            + g.pelvis_position.kd * (reference.pelvis_velocity - jac[:3] @ v))
         # CoM
         com = robot.com()
         self.com_task.target_world = target(g.com_position, com, reference.com,
@@ -150,8 +155,12 @@ class OnlinePoseOptimizer:
         # torso orientation: rotate by dt (kp log(R_d R^T) - kd omega)
         gain = g.torso_orientation
         r_now = robot.rotation(self.torso_frame)
+        # measured torso orientation: the IMU's pelvis orientation and the model's back joints
+        base_link = robot.spec.base_link if robot.spec else "pelvis"
+        r_measured = rotation_from_quat(base_orientation_xyzw) @ (
+            robot.rotation(base_link).T @ r_now)
         omega = robot.jacobian(self.torso_frame)[3:] @ v
-        rate = gain.kp * pin.log3(reference.torso_rotation @ r_now.T) - gain.kd * omega
+        rate = gain.kp * pin.log3(reference.torso_rotation @ r_measured.T) - gain.kd * omega
         self.torso_task.R_world_frame = pin.exp3(dt * rate) @ r_now
         # contact and swing points
         self._set_active(reference)

@@ -29,6 +29,8 @@ from contactplan.spec.task import (
 
 TOUCHDOWN_TIME = 0.8  # s of guarded descent (and compliant-ankle settling) after a swing
 SEARCH_DEPTH = 0.03  # m a landing foot may descend below its planned location to find contact
+ADMITTANCE = 4e-5  # m/s per N of foot force error
+ADMITTANCE_RANGE = 0.03  # m a supporting foot may be moved along its normal by admittance
 APPROACH_DISTANCE = 0.05  # m off the surface from which a new contact comes in
 TOUCH_FORCE_SHARE = 0.05  # share of the robot's weight that makes a foot count as landed
 
@@ -327,6 +329,24 @@ class ReferenceGenerator:
                         torques)
         return ref, support, compliant
 
+    def comply(self, foot_frames: dict[str, tuple[str, np.ndarray]], desired: dict[str, float],
+               dt: float) -> None:
+        """Foot force admittance: move supporting feet along their normal until they carry
+        the force the static torques assume.
+
+        A position-controlled foot that the model puts on its surface may in reality hover a
+        few millimetres above it (joint servo errors, estimation errors) and then carries no
+        load; pressing it down by the force error, slowly, restores the contact.
+        `foot_frames`: foot -> (sole frame, surface normal) of the feet in support.
+        """
+        for foot, (frame, normal) in foot_frames.items():
+            error = desired.get(foot, 0.0) - self.foot_forces.get(foot, 0.0)
+            offset = self.offsets.get(frame, np.zeros(3))
+            step = -ADMITTANCE * error * dt * normal
+            along = float(normal @ (offset + step))
+            if -ADMITTANCE_RANGE <= along <= ADMITTANCE_RANGE:
+                self.offsets[frame] = offset + step
+
     def _shift(self, points: dict[str, PointTarget], skip: set[str] = frozenset()) -> None:
         """Move targets by the offsets found at touchdown (the contact is where it landed)."""
         for frame, offset in self.offsets.items():
@@ -383,7 +403,8 @@ class ReferenceGenerator:
                     rotation = pin.exp3(-motion.toe_up * s * lateral) @ rotation
             return PointTarget(position, rate, rotation, gains), False, False
         if key in self._landed:
-            pb = self._landed[key]
+            # where it landed, plus what the foot-force admittance has added since
+            pb = b.frames[frame][0] + self.offsets.get(frame, np.zeros(3))
         landed = key in self._landed or contact.name not in self.feet
         if planar and motion.touchdown == "soft":
             # land heel first, then let the compliant ankle lay the sole flat

@@ -23,6 +23,9 @@ def _expr(a: np.ndarray, b: np.ndarray) -> placo.Expression:
     return e
 
 
+FOOT_PRESS_SHARE = 0.12  # of the robot's weight, per supporting foot
+
+
 class StaticTorques:
     """Recomputes tau_d every `period` ticks; first-order filter with `time_constant`."""
 
@@ -51,6 +54,10 @@ class StaticTorques:
         points = [p for c in contacts for p in c.points]
         if not points:
             return gravity[6:].copy()
+        # feet in support press with at least a small share of the weight: a lightly loaded
+        # position-controlled foot drifts off its surface
+        floor = {id(p): FOOT_PRESS_SHARE * robot.mass * 9.81 / len(c.points)
+                 for c in contacts if c.kind == "planar" for p in c.points}
         m = len(points)
         jt = np.zeros((robot.nv, 3 * m))
         frames = np.zeros((m, 3, 3))  # rows: normal, tangent u, tangent v
@@ -70,7 +77,7 @@ class StaticTorques:
             row = np.zeros(3 * m)
             row[n] = -1.0
             rows_low.append(row.copy())
-            bounds.append(point["force_min"])
+            bounds.append(max(point["force_min"], floor.get(id(point), 0.0)))
             row[n] = 1.0
             rows_up.append(row.copy())
             for t in (u, v):

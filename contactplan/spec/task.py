@@ -377,6 +377,12 @@ class ControllerSpec(Spec):
     )
     estimator: EstimatorSpec = Field(EstimatorSpec(), description="pelvis state estimator")
     settle: NonNegative = Field(1.0, description="settling time before the first phase [s]")
+    base_feedback: Literal["tasks", "reset"] = Field(
+        "tasks",
+        description="tasks: the QP's model integrates its own floating base (Eq. 7) and the "
+        "estimated pelvis and IMU orientation close the loop through the pelvis and torso "
+        "tasks; reset: the model's base is overwritten by the estimate every tick",
+    )
 
 
 class ConnectivitySpec(Spec):
