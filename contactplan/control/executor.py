@@ -84,6 +84,7 @@ class Executor:
         assert robot.spec is not None
         self.servo = Servo(robot, robot.spec.soft_touchdown_kf)
         self.inputs = inputs
+        self.feet = set(robot.spec.feet)
         self.observer = observer
         self.profile = profile
         self.timings: dict[str, list[float]] = {"qp": [], "estimator": [], "servo": [],
@@ -143,10 +144,14 @@ class Executor:
                 sensors.imu_angular_velocity,
                 {c.frame for c in support} | self.reference.planted)
             t2 = time.perf_counter()
-            tau_d = self.statics.update(self.qp.q, support, reference.torques)
+            tau_d = self.statics.update(self.qp.q, support, reference.torques,
+                                        self.reference.unload)
             self._comply(support)
+            airborne = self.feet - {c.name for c in support} - {
+                name for name in self.feet
+                if self._foot_frame(name) in self.reference.planted}
             command = self.servo.command(theta_d, thetadot_d, tau_d, sensors.q, sensors.dq,
-                                         sensors.tau, compliant)
+                                         sensors.tau, compliant, airborne)
             t3 = time.perf_counter()
             self.hw.write(command)
             self.hw.step()
@@ -183,6 +188,10 @@ class Executor:
                                self.fsm.events, sensors.time, time.perf_counter() - started,
                                self.timings, errors)
 
+    def _foot_frame(self, foot: str) -> str:
+        assert self.robot.spec is not None
+        return self.robot.spec.feet[foot].sole
+
     def _comply(self, support: list) -> None:
         """Feed the feet's force errors back into their targets (see ReferenceGenerator)."""
         feet = {}
@@ -190,11 +199,8 @@ class Executor:
         for contact in support:
             if contact.kind != "planar":
                 continue
-            force = sum(float(np.asarray(contact.normal) @ self.statics.forces.get(p["frame"],
-                                                                                np.zeros(3)))
-                        for p in contact.points)
             feet[contact.name] = (contact.frame, np.asarray(contact.normal))
-            desired[contact.name] = force
+            desired[contact.name] = self.statics.foot_press
         self.reference.comply(feet, desired, self.dt)
 
     def _safe_hold(self) -> tuple[Reference, list[str], set[str]]:

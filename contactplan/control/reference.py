@@ -194,6 +194,7 @@ class ReferenceGenerator:
         self._landed: dict[tuple[int, str], np.ndarray] = {}
         self._landed_at: dict[tuple[int, str], float] = {}
         self.planted: set[str] = set()  # unloaded contacts still held in place this tick
+        self.unload: dict[str, float] = {}  # contact -> share of its force bounds this tick
         self._keep: dict[tuple[int, str], tuple[np.ndarray, ...]] = {}
         self.rotation_offsets: dict[str, np.ndarray] = {}
         self._carried: set[tuple[int, str]] = set()
@@ -232,6 +233,7 @@ class ReferenceGenerator:
         z = np.zeros_like(pose.q[7:])
         self._shift(points)
         self.planted = set()
+        self.unload = {}
         ref = Reference(pose.q[7:].copy(), z, pose.q[:3].copy(), np.zeros(3), pose.com.copy(),
                         np.zeros(3), pose.torso_rotation, points, pose.torques.copy())
         return ref, list(pose.contacts), set()
@@ -246,6 +248,7 @@ class ReferenceGenerator:
         """Reference, support contacts (names) and compliant feet at time t of a transition."""
         a, b = self.poses[segment.phase], self.poses[segment.phase + 1]
         self.planted = set()
+        self.unload = {}
         joints, joint_rate, pelvis, pelvis_rate, com, com_rate, torso, torques = self._body(
             segment, t)
         names = list(dict.fromkeys(list(a.contacts) + list(b.contacts)))
@@ -331,8 +334,8 @@ class ReferenceGenerator:
 
     def comply(self, foot_frames: dict[str, tuple[str, np.ndarray]], desired: dict[str, float],
                dt: float) -> None:
-        """Foot force admittance: move supporting feet along their normal until they carry
-        the force the static torques assume.
+        """Foot force admittance: press supporting feet along their normal until they carry
+        at least `desired` (the minimum press of the static torques).
 
         A position-controlled foot that the model puts on its surface may in reality hover a
         few millimetres above it (joint servo errors, estimation errors) and then carries no
@@ -340,7 +343,9 @@ class ReferenceGenerator:
         `foot_frames`: foot -> (sole frame, surface normal) of the feet in support.
         """
         for foot, (frame, normal) in foot_frames.items():
-            error = desired.get(foot, 0.0) - self.foot_forces.get(foot, 0.0)
+            # only restore a contact that is being lost (press down, never lift): raising a
+            # foot because it carries less than its share would undo a weight shift
+            error = max(desired.get(foot, 0.0) - self.foot_forces.get(foot, 0.0), 0.0)
             offset = self.offsets.get(frame, np.zeros(3))
             step = -ADMITTANCE * error * dt * normal
             along = float(normal @ (offset + step))
@@ -370,11 +375,13 @@ class ReferenceGenerator:
         pa = pa + self.offsets.get(frame, np.zeros(3)) if (segment.phase, frame) not in \
             self._landed else pa
         if t < window.start:
-            # with a support pose the body leaves this contact unloaded before it lifts; it
-            # stays planted (a hard task) until the swing starts
-            loaded = contact.name in a.contacts and self.supports[segment.phase] is None
+            # with a support pose the body moves onto the other contacts first: this one stays
+            # planted (a hard task) and in support, its load ramped down to zero by the swing
+            loaded = contact.name in a.contacts
             if contact.name in a.contacts:
                 self.planted.add(frame)
+                if self.supports[segment.phase] is not None and window.start > 0:
+                    self.unload[contact.name] = max(1.0 - t / window.start, 0.0)
             return PointTarget(pa.copy(), rotation=ra if planar else None, gains=gains), \
                 loaded, False
         duration = window.end - window.start

@@ -16,6 +16,7 @@ import numpy as np
 from contactplan.model.robot import RobotModel, ServoGains
 
 SOFT_POSITION_GAIN = 0.02  # fraction of Kp/Kd kept on a compliant ankle
+AIR_ANKLE_DAMPING = 0.3  # fraction of Kd kept on the ankle of a foot in the air
 
 
 class Servo:
@@ -42,9 +43,16 @@ class Servo:
 
     def command(self, theta_d: np.ndarray, thetadot_d: np.ndarray, tau_d: np.ndarray,
                 theta: np.ndarray, thetadot: np.ndarray, tau: np.ndarray,
-                compliant_feet: set[str] = frozenset()) -> np.ndarray:
+                compliant_feet: set[str] = frozenset(),
+                airborne_feet: set[str] = frozenset()) -> np.ndarray:
+        """Joint torques; `airborne_feet` get light ankle damping (a light foot rings with the
+        stance damping), `compliant_feet` the soft-touchdown law."""
         kp, kd, kf = self.gains.kp.copy(), self.gains.kd.copy(), self.gains.kf.copy()
         target = tau_d.copy()
+        for foot in airborne_feet:
+            ankle = self._ankles.get(foot)
+            if ankle is not None:
+                kd[ankle] *= AIR_ANKLE_DAMPING
         for foot in compliant_feet:
             ankle = self._ankles.get(foot)
             if ankle is None:

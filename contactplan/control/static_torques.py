@@ -32,6 +32,7 @@ class StaticTorques:
     def __init__(self, robot: RobotModel, dt: float, period: int = 20,
                  time_constant: float = 0.08) -> None:
         self.robot = robot
+        self.foot_press = FOOT_PRESS_SHARE * robot.mass * 9.81  # N each supporting foot carries
         self.period = period
         self.alpha = min(1.0, dt * period / time_constant)
         self.tau: np.ndarray | None = None
@@ -40,13 +41,15 @@ class StaticTorques:
         self._tick = 0
         self.failures = 0
 
-    def solve(self, q: np.ndarray, contacts: list[PlannedContact]) -> np.ndarray | None:
+    def solve(self, q: np.ndarray, contacts: list[PlannedContact],
+              scales: dict[str, float] | None = None) -> np.ndarray | None:
         """Static torques at q for the least-effort force distribution (None if infeasible).
 
         Among the forces that balance the base within the friction boxes, take the smallest,
         with tangential components weighted ten times the normal ones: commanding internal
         squeezing between contacts (which a min-torque-ratio optimum happily contains) would
-        make the joints push the robot along its contacts.
+        make the joints push the robot along its contacts. `scales` (contact name -> factor)
+        shrink a contact's force bounds, e.g. to unload a foot before it lifts.
         """
         robot = self.robot
         robot.update(q)
@@ -56,7 +59,7 @@ class StaticTorques:
             return gravity[6:].copy()
         # feet in support press with at least a small share of the weight: a lightly loaded
         # position-controlled foot drifts off its surface
-        floor = {id(p): FOOT_PRESS_SHARE * robot.mass * 9.81 / len(c.points)
+        floor = {id(p): self.foot_press / len(c.points)
                  for c in contacts if c.kind == "planar" for p in c.points}
         m = len(points)
         jt = np.zeros((robot.nv, 3 * m))
@@ -70,14 +73,18 @@ class StaticTorques:
         for k in range(m):
             rotation[3 * k : 3 * k + 3, 3 * k : 3 * k + 3] = frames[k].T  # world = R^T local
         base = jt[:6] @ rotation
-        problem.add_constraint(_expr(base, -gravity[:6]) == 0)
+        # equilibrium as a very stiff soft constraint: off the support's edge (a weight shift
+        # under way) this still returns the best-balancing forces instead of failing
+        problem.add_constraint(_expr(base, -gravity[:6]) == 0).configure("soft", 1e4)
         rows_low, rows_up, rows_t, bounds = [], [], [], []
+        scale = scales or {}
         for k, point in enumerate(points):
             n, u, v = 3 * k, 3 * k + 1, 3 * k + 2
             row = np.zeros(3 * m)
             row[n] = -1.0
             rows_low.append(row.copy())
-            bounds.append(max(point["force_min"], floor.get(id(point), 0.0)))
+            share = scale.get(point["contact"], 1.0)
+            bounds.append(share * max(point["force_min"], floor.get(id(point), 0.0)))
             row[n] = 1.0
             rows_up.append(row.copy())
             for t in (u, v):
@@ -87,7 +94,8 @@ class StaticTorques:
                     rows_t.append(r)
         a = np.vstack(rows_low + rows_up + rows_t)
         b = np.concatenate([np.array(bounds),
-                            -np.array([p["force_max"] for p in points]),
+                            -np.array([p["force_max"] * scale.get(p["contact"], 1.0)
+                                       for p in points]),
                             np.zeros(len(rows_t))])
         problem.add_constraint(_expr(a, b) <= 0)
         weights = np.tile([1.0, 10.0, 10.0], m) / (robot.mass * 9.81)
@@ -102,10 +110,10 @@ class StaticTorques:
         return gravity[6:] - jt[6:] @ forces
 
     def update(self, q: np.ndarray, contacts: list[PlannedContact],
-               fallback: np.ndarray) -> np.ndarray:
+               fallback: np.ndarray, scales: dict[str, float] | None = None) -> np.ndarray:
         """Call every tick; returns the filtered feed-forward torques."""
         if self._tick % self.period == 0:
-            solved = self.solve(q, contacts)
+            solved = self.solve(q, contacts, scales)
             if solved is None:
                 self.failures += 1
                 solved = fallback

@@ -39,11 +39,12 @@ hands:
   r_hand: r_hand_mount
 
 # Gains that held a static stand in PyBullet at 1 kHz (shared/reference/emulator_notes.md).
-# The ankles get a much lower Kd: an unloaded foot is light, and explicit damping at 1 kHz is
-# unstable once Kd dt / I > 2. Measured: Kd 10 on the ankle roll of a foot in the air rings
-# at 500 Hz (so its effective inertia is below 0.005 kg m^2); Kd 4 is stable and still damps.
+# The ankles get a lower Kd than the other leg joints: an unloaded foot is light, and explicit
+# damping at 1 kHz is unstable once Kd dt / I > 2 (Kd 30 rings). The controller further scales
+# the ankle damping of a foot in the air (see contactplan/control/servo.py), where even Kd 10
+# rang at 500 Hz on the ankle roll; a stance ankle keeps the full gains to hold the body.
 servo:
-  - {joints: "[lr]_leg_ak[xy]", kp: 2500.0, kd: 4.0}
+  - {joints: "[lr]_leg_ak[xy]", kp: 3000.0, kd: 10.0}
   - {joints: "back_bk[xyz]|[lr]_leg_.*", kp: 3000.0, kd: 30.0}
   - {joints: "[lr]_arm_(shz|shx|ely|elx)", kp: 300.0, kd: 3.0}
   - {joints: "[lr]_arm_(uwy|mwx|lwy)|neck_ay", kp: 30.0, kd: 0.3}
