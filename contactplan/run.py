@@ -128,7 +128,8 @@ def judge_success(loaded: LoadedTask, truth: Truth, result: ExecutionResult,
             touching.setdefault(c.link, set()).add(c.body)
     expected_links = {}
     for name, surface in success.final_contacts.items():
-        link = robot.spec.feet[name].link if name in robot.spec.feet else name
+        link = robot.spec.feet[name].link if name in robot.spec.feet else robot.link_of(
+            robot.frame_of(name))
         body = surface.split(".")[0]
         expected_links[link] = body
         if body not in touching.get(link, set()):

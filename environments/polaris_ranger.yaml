@@ -49,8 +49,8 @@ bodies:
   # --- dashboard, bar and pedal -------------------------------------------------------------
   - name: dashboard            # in front of the knees; foot well below it (z < 0.65)
     shape: box
-    size: [0.40, 1.31, 0.70]   # x 0.55..0.95, y -0.29..1.02, z 0.65..1.35
-    position: [0.75, 0.365, 1.0]
+    size: [0.40, 1.22, 0.70]   # x 0.55..0.95, y -0.20..1.02, z 0.65..1.35 (ends 9 cm inboard
+    position: [0.75, 0.41, 1.0]  # of the door line, so the right shin clears it on the way out)
     color: [0.2, 0.2, 0.22, 1.0]
   - name: dash_bar             # wooden bar on the dashboard: top = hand/wrist, back (-x) = chest
     shape: box
@@ -116,9 +116,10 @@ bodies:
 
 regions:
   # Where the right toe lands when the seated robot puts its right foot out: world
-  # x 0.45..0.65, y -0.50..-0.30, i.e. 0.15..0.35 m right of the seat jig's edge (y = -0.15).
+  # x 0.45..0.65, y -0.55..-0.35, i.e. 0.20..0.40 m right of the seat jig's edge (y = -0.15),
+  # so the whole sole (13 cm wide) lands on the platform, clear of the floor pan's edge.
   # On platform.top, u = +x and v = +y from the platform's top centre (0.45, -0.60).
   platform_toe_area:
     surface: platform.top
-    center: [0.10, 0.20]
+    center: [0.10, 0.15]
     size: [0.2, 0.2]

@@ -366,7 +366,8 @@ def test_ranger_toe_region_is_on_the_platform_right_of_the_seat(ranger: Environm
     jig_edge = ranger.surfaces["seat_jig.right"].origin[1]
     corners = region.corners()
     lateral = jig_edge - corners[:, 1]
-    assert lateral.min() >= 0.15 - 1e-9 and lateral.max() <= 0.35 + 1e-9
+    # 0.20..0.40 m right of the jig edge: the whole sole lands on the platform
+    assert lateral.min() >= 0.20 - 1e-9 and lateral.max() <= 0.40 + 1e-9
     # The region is free space: a toe-sized sphere resting on it touches only the platform.
     uv = np.random.default_rng(8).uniform(region.lower, region.upper, (100, 2))
     centres = region.point(uv) + 0.021 * region.surface.normal

@@ -14,7 +14,7 @@ from contactplan.cli import app
 from contactplan.log.reader import read_messages
 
 ROOT = Path(__file__).resolve().parents[1]
-TASK = ROOT / "tests" / "data" / "squat_task.yaml"
+TASK = ROOT / "tests" / "data" / "seated_foot_out.yaml"
 
 
 @pytest.fixture(scope="module")
@@ -24,28 +24,32 @@ def run_dir(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, dict, int]:
     return out, json.loads(result.stdout), result.exit_code
 
 
-def test_step_up_task_succeeds_on_the_emulator(run_dir: tuple[Path, dict, int]) -> None:
+def test_foot_out_task_succeeds_on_the_emulator(run_dir: tuple[Path, dict, int]) -> None:
     out, summary, code = run_dir
     assert code == 0, summary
     assert summary["success"], summary["reason"]
-    assert summary["phases_entered"] == ["stand", "foot_on_step"]
+    assert summary["phases_entered"] == ["sit", "right_foot_out"]
+    assert summary["estimator_rms"] < 0.03  # bound on the pelvis estimate (issue target: 2 cm)
     assert (out / "run.mcap").is_file() and (out / "plan.json").is_file()
 
 
-def test_log_truth_shows_the_robot_ended_on_both_surfaces(run_dir: tuple[Path, dict, int]) -> None:
+def test_log_truth_shows_the_foot_landed_and_carries_load(run_dir: tuple[Path, dict, int]) -> None:
     out, _, _ = run_dir
     last = None
-    heights = []
+    positions = []
     for _, _, message in read_messages(out / "run.mcap", topics=["/contacts/truth"]):
         last = message
     for _, _, message in read_messages(out / "run.mcap", topics=["/truth/base"]):
-        heights.append(message["position"][2])
+        positions.append(message["position"])
     assert last is not None
-    touching = {(c["link"], c["body"]) for c in last["contacts"] if c["normal_force"] > 1.0}
-    assert ("l_foot", "ground") in touching and ("r_foot", "step") in touching
-    # a floating base held only by contacts: the pelvis height really moved during the run
-    assert np.ptp(heights) > 0.001
-    assert min(heights) > 0.7
+    load = {(c["link"], c["body"]): c["normal_force"] for c in last["contacts"]}
+    assert load.get(("r_foot", "platform"), 0.0) > 50.0  # the right foot is out and loaded
+    assert load.get(("l_foot", "floor_pan"), 0.0) > 50.0
+    assert load.get(("pelvis", "seat_jig"), 0.0) > 100.0
+    # a floating base held only by contacts: it really moved a little, and never fell
+    positions = np.asarray(positions)
+    assert np.ptp(positions, axis=0).max() > 1e-4
+    assert positions[:, 2].min() > 0.95
 
 
 def test_log_has_every_contract_topic(run_dir: tuple[Path, dict, int]) -> None:

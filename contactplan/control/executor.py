@@ -10,7 +10,6 @@ from __future__ import annotations
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any
 
 import numpy as np
 
@@ -63,7 +62,8 @@ class Executor:
     """Runs a planned behaviour on a hardware interface."""
 
     def __init__(self, robot: RobotModel, task: TaskSpec, poses: list[PlannedPose],
-                 supports: list[PlannedPose | None], hardware: Hardware, inputs: OperatorInputs | None = None,
+                 supports: list[PlannedPose | None], hardware: Hardware,
+                 inputs: OperatorInputs | None = None,
                  observer: Callable[[TickRecord], None] | None = None,
                  profile: bool = False) -> None:
         self.robot = robot

@@ -48,7 +48,8 @@ def swing_path(start: np.ndarray, end: np.ndarray, normal_start: np.ndarray,
     p3 = end
     s, ds = min_jerk(t / duration if duration > 0 else 1.0)
     rate = ds / duration if duration > 0 else 0.0
-    position = ((1 - s) ** 3) * p0 + 3 * ((1 - s) ** 2) * s * p1 + 3 * (1 - s) * s**2 * p2 + s**3 * p3
+    position = ((1 - s) ** 3) * p0 + 3 * ((1 - s) ** 2) * s * p1 \
+        + 3 * (1 - s) * s**2 * p2 + s**3 * p3
     tangent = 3 * (1 - s) ** 2 * (p1 - p0) + 6 * (1 - s) * s * (p2 - p1) + 3 * s**2 * (p3 - p2)
     return position, tangent * rate
 

@@ -31,6 +31,7 @@ TOUCHDOWN_TIME = 0.8  # s of guarded descent (and compliant-ankle settling) afte
 SEARCH_DEPTH = 0.03  # m a landing foot may descend below its planned location to find contact
 ADMITTANCE = 4e-5  # m/s per N of foot force error
 ADMITTANCE_RANGE = 0.03  # m a supporting foot may be moved along its normal by admittance
+DROP_SHARE = 0.3  # part of the final move over which a dropped contact gives up its load
 APPROACH_DISTANCE = 0.05  # m off the surface from which a new contact comes in
 TOUCH_FORCE_SHARE = 0.05  # share of the robot's weight that makes a foot count as landed
 
@@ -287,9 +288,16 @@ class ReferenceGenerator:
             elif window is not None and isinstance(window.motion, RotateFootMotion):
                 points[frame] = self._rotate(window, a, b, contact, t)
                 support.append(name)
+            elif name in a.contacts and name in b.contacts and kind == "point":
+                # a kept point contact (a wrist on a bar, the chest) slides to where the plan
+                # puts it next, with the body
+                ka, kb, local, duration = self._interval(segment, t)
+                position, rate = blend(ka.frames[frame][0], kb.frames[frame][0], local, duration)
+                points[frame] = PointTarget(position, rate, None, "hand_position")
+                support.append(name)
             elif name in a.contacts and name in b.contacts:
-                # a kept contact stays where it is: the plan may place it a little elsewhere
-                # in the next phase, but sliding a loaded contact is not a motion we command
+                # a kept foot stays where it is: the plan may place it a little elsewhere in
+                # the next phase, but sliding a loaded foot is not a motion we command
                 key = (segment.phase, frame)
                 carried = key in self._carried  # the offsets already hold this location
                 points[frame] = PointTarget((pb if carried else pa).copy(), np.zeros(3),
@@ -301,10 +309,17 @@ class ReferenceGenerator:
                     self._keep[key] = (pa, pb, ra, rb)
                 support.append(name)
             elif name in a.contacts:  # dropped without a release motion: follows the body
+                # it hands its load to the other contacts over the first part of the final
+                # move (the legs take the weight off the hip before the body rises)
                 if not body_started:
                     points[frame] = self._target(a, frame, kind)
-                if not body_done:
                     support.append(name)
+                else:
+                    progress = (t - segment.body[0]) / max(segment.body[1] - segment.body[0],
+                                                          1e-9)
+                    if progress < DROP_SHARE:
+                        support.append(name)
+                        self.unload[name] = 1.0 - progress / DROP_SHARE
             else:  # a new contact: approach it from off its surface, with the body
                 local = min(max(t - segment.body[0], 0.0), segment.body[1] - segment.body[0])
                 duration = segment.body[1] - segment.body[0]

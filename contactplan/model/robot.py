@@ -147,6 +147,14 @@ class RobotModel:
         """The URDF's collision primitives (pinocchio geometry model)."""
         return pin.buildGeomFromUrdf(self.model, str(self.urdf_path), pin.GeometryType.COLLISION)
 
+    def link_of(self, frame: str) -> str:
+        """The moving link a frame is welded to (what a physics engine reports contacts on)."""
+        joint = self.parent_joint(frame)
+        for candidate in self.model.frames:
+            if candidate.type == pin.FrameType.BODY and candidate.parentJoint == joint:
+                return str(candidate.name)
+        return frame
+
     def parent_joint(self, frame: str) -> int:
         return int(self.model.frames[self.frame_id(frame)].parentJoint)
 

@@ -57,7 +57,8 @@ class InfeasiblePlanError(Exception):
         bad = [r for r in reports if r.feasible == 0]
         lines = []
         for r in bad:
-            reasons = ", ".join(f"{k} {v}" for k, v in sorted(r.reasons.items(), key=lambda x: -x[1]))
+            ranked = sorted(r.reasons.items(), key=lambda item: -item[1])
+            reasons = ", ".join(f"{k} {v}" for k, v in ranked)
             lines.append(f"phase '{r.name}': 0 of {r.candidates} candidates feasible ({reasons})")
         super().__init__("; ".join(lines))
 

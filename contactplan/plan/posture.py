@@ -134,7 +134,7 @@ class PostureOptimizer:
         qp.regularization = 1e-12  # placo's default (1e-8) on forces in newtons biases poses
         x = qp.add_variable(blocks.n)
         hard = "soft" if soft_equalities else "hard"
-        hard_weight = 1e6
+        hard_weight = 1e4
 
         def equality(a: np.ndarray, b: np.ndarray, scale: float = 1.0) -> None:
             constraint = qp.add_constraint(_expr(a, b) == 0)
@@ -323,10 +323,11 @@ class PostureOptimizer:
         failures = 0
         history: list[float] = []
         converged = False
-        iteration = 0
+        iterations = 0
         scale = 1.0  # trust-region factor on the step bounds
         stalled = 0
-        for iteration in range(1, s.max_iterations + 1):
+        for _ in range(s.max_iterations):
+            iterations += 1
             self._scale = scale
             try:
                 dq, forces = self._qp(problem, q, soft_equalities=False)
@@ -350,7 +351,7 @@ class PostureOptimizer:
                 break
         self.robot.update(q)
         error = max(contact_errors(self.robot, problem.contacts), default=0.0)
-        return PostureResult(q, forces, iteration, converged, error,
+        return PostureResult(q, forces, iterations, converged, error,
                              time.perf_counter() - started, failures, history)
 
 

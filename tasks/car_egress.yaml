@@ -1,0 +1,164 @@
+# DRC car egress of the hydraulic Atlas (the reference paper's six phases), on the passenger
+# side of a Polaris Ranger with the paper's aids: a seat jig fixing the hip, a bar on the
+# dashboard, an egress platform, and the extended accelerator pedal as an obstacle.
+#
+# Numbers from the paper: the six phases and their contacts, 0.2 x 0.2 m Halton region for the
+# right toe in phases 1-4, w1 = 1e4 and w2 = 1e1, w_d = 0.005 and Table I (the controller
+# defaults), the knee and elbow geometry costs, the hand-force cost. Everything else (nominal
+# poses, cost weights, fixed contact locations, timings) is our choice, commented where it
+# matters. Sample count: the paper used 50; we use 10 per phase to keep `run` quick on two
+# cores (raise `samples` to 50 for the paper's search; the plan is cached either way).
+#
+# World frame (environments/polaris_ranger.yaml): x forward, y left, z up; the robot sits
+# facing +x and leaves to its right (-y).
+name: car_egress
+description: Get out of a utility vehicle onto an egress platform, using hip, chest, wrists,
+  forearms and feet as contacts.
+robot: ../robots/atlas/robot.yaml
+environment: ../environments/polaris_ranger.yaml
+phases:
+  - name: sit
+    contacts:
+      - {point: pelvis_bottom, surface: seat_jig.top, at: [0.0, 0.0]}
+      - {point: l_foot, surface: floor_pan.top, kind: planar, yaw: 0.0}
+      - {point: r_foot, surface: floor_pan.top, kind: planar, yaw: 0.0}
+      - {point: l_wrist, surface: dash_bar.top}
+      - {point: r_wrist, surface: seat_frame.top}
+    nominal:
+      - base: {position: [0.0, 0.0, 1.02]}
+        joints: {l_leg_hpy: -1.5559, r_leg_hpy: -1.5559, l_leg_kny: 1.553, r_leg_kny: 1.553,
+                 l_arm_shz: -0.8794, l_arm_shx: -0.9613, l_arm_ely: 0.8316, l_arm_elx: 2.2358,
+                 r_arm_shz: -0.78, r_arm_shx: 1.2708, r_arm_ely: 2.6873, r_arm_elx: -1.3021}
+    costs:
+      orientation: {utorso: 10.0, pelvis: 10.0, l_foot: 5.0, r_foot: 5.0}
+      contact_force: {l_wrist: 1.0e-5, r_wrist: 1.0e-5}
+      keep_out:                                # the paper's geometry costs
+        - {point: l_knee, axis: x, max: 0.5, weight: 100.0}     # left knee behind the dash
+        - {point: l_elbow, axis: z, min: 1.0, weight: 10.0}     # elbows up, off the seat
+        - {point: r_elbow, axis: z, min: 1.0, weight: 10.0}
+      collision: {weight: 1.0e4, margin: 0.01}
+  - name: right_foot_out
+    contacts:
+      - {point: pelvis_bottom, surface: seat_jig.top, at: [0.0, 0.0]}
+      - {point: l_foot, surface: floor_pan.top, kind: planar, yaw: 0.0}
+      - point: r_foot
+        kind: planar
+        surface: platform.top
+        anchor: r_foot_toe
+        region: {name: platform_toe_area, samples: 10, skip: 1}
+      - {point: l_wrist, surface: dash_bar.top}
+      - {point: r_wrist, surface: seat_frame.top}
+    nominal:
+      - joints: {r_leg_hpx: -0.4, r_leg_hpz: -0.3}
+    costs:
+      orientation: {utorso: 10.0, pelvis: 10.0, l_foot: 5.0, r_foot: 5.0}
+      contact_force: {l_wrist: 1.0e-5, r_wrist: 1.0e-5}
+      keep_out:                                # the paper's geometry costs
+        - {point: l_knee, axis: x, max: 0.5, weight: 100.0}     # left knee behind the dash
+        - {point: l_elbow, axis: z, min: 1.0, weight: 10.0}     # elbows up, off the seat
+        - {point: r_elbow, axis: z, min: 1.0, weight: 10.0}
+      collision: {weight: 1.0e4, margin: 0.01}
+  - name: stand_up_inside
+    contacts:
+      - {point: chest, surface: dash_bar.back}
+      - {point: l_foot, surface: floor_pan.top, kind: planar, yaw: 0.0}
+      - point: r_foot
+        kind: planar
+        surface: platform.top
+        anchor: r_foot_toe
+        region: {name: platform_toe_area, samples: 10, skip: 1}
+      - {point: l_wrist, surface: dash_bar.top}
+      - {point: r_wrist, surface: dash_bar.top}      # both wrists on the bar once standing
+    nominal:
+      - base: {position: [0.06, -0.04, 1.05], rpy: [0.0, 0.25, 0.0]}
+        joints: {back_bky: 0.45, l_leg_hpy: -1.6, r_leg_hpy: -1.5, l_leg_kny: 1.7, r_leg_kny: 1.5,
+                 l_leg_aky: -0.3, r_leg_aky: -0.3, r_leg_hpx: -0.35}
+    costs:
+      orientation: {pelvis: 5.0, l_foot: 5.0, r_foot: 5.0}
+      contact_force: {l_wrist: 1.0e-5, r_wrist: 1.0e-5}
+      keep_out:                                # the paper's geometry costs
+        - {point: l_knee, axis: x, max: 0.5, weight: 100.0}     # left knee behind the dash
+        - {point: l_elbow, axis: z, min: 1.0, weight: 10.0}     # elbows up, off the seat
+        - {point: r_elbow, axis: z, min: 1.0, weight: 10.0}
+      collision: {weight: 1.0e4, margin: 0.01}
+  - name: move_right_inside
+    contacts:
+      - {point: chest, surface: dash_bar.back}
+      - {point: l_foot, surface: floor_pan.top, kind: planar, yaw: 0.0}
+      - point: r_foot
+        kind: planar
+        surface: platform.top
+        anchor: r_foot_toe
+        region: {name: platform_toe_area, samples: 10, skip: 1}
+      - {point: l_forearm, surface: dash_bar.top}
+      - {point: r_forearm, surface: dash_bar.top}
+    nominal:
+      - like: stand_up_inside
+        base: {position: [0.15, -0.25, 1.15], rpy: [0.0, 0.3, 0.0]}
+    costs:
+      orientation: {pelvis: 5.0, l_foot: 5.0, r_foot: 5.0}
+      contact_force: {l_forearm: 1.0e-5, r_forearm: 1.0e-5}
+      collision: {weight: 1.0e4, margin: 0.01}
+  - name: left_foot_out
+    contacts:
+      - {point: chest, surface: dash_bar.back}
+      - {point: l_foot, surface: platform.top, kind: planar, yaw: 0.0}   # free: the optimizer places it
+      - point: r_foot
+        kind: planar
+        surface: platform.top
+        anchor: r_foot_toe
+        region: {name: platform_toe_area, samples: 10, skip: 1}
+      - {point: l_forearm, surface: dash_bar.top}
+      - {point: r_forearm, surface: dash_bar.top}
+    nominal:
+      - like: move_right_inside
+        base: {position: [0.15, -0.35, 1.15], rpy: [0.0, 0.3, 0.0]}
+    costs:
+      orientation: {pelvis: 5.0, l_foot: 5.0, r_foot: 5.0}
+      contact_force: {l_forearm: 1.0e-5, r_forearm: 1.0e-5}
+      collision: {weight: 1.0e4, margin: 0.01}
+  - name: stand_up
+    contacts:
+      - {point: l_foot, surface: platform.top, kind: planar, yaw: 0.0}
+      - {point: r_foot, surface: platform.top, kind: planar, yaw: 0.0}
+    nominal:
+      - base: {position: [0.18, -0.55, 1.3]}
+        joints: {l_leg_hpy: -0.3, r_leg_hpy: -0.3, l_leg_kny: 0.6, r_leg_kny: 0.6,
+                 l_leg_aky: -0.3, r_leg_aky: -0.3}
+    costs:
+      orientation: {utorso: 10.0, pelvis: 10.0, l_foot: 5.0, r_foot: 5.0}
+      collision: {weight: 1.0e4, margin: 0.01}
+transitions:
+  - from: sit
+    to: right_foot_out
+    motions:                                   # right foot out over the door sill
+      - {swing: r_foot, clearance: 0.08, duration: 3.0, touchdown: soft}
+      - {move: pose, duration: 2.0}
+    done_when: {force_above: {r_foot: 100.0}}
+  - from: right_foot_out
+    to: stand_up_inside
+    motions:                                   # hip off the jig, chest onto the bar
+      - {move: pose, duration: 5.0}
+    done_when: {force_above: {l_foot: 150.0, r_foot: 150.0}}
+  - from: stand_up_inside
+    to: move_right_inside
+    motions:                                   # slide the chest right, forearms on the bar
+      - {move: pose, duration: 4.0}
+  - from: move_right_inside
+    to: left_foot_out
+    motions:
+      - {swing: l_foot, clearance: 0.08, duration: 3.0, touchdown: soft}
+      - {move: pose, duration: 2.0}
+    done_when: {force_above: {l_foot: 100.0}}
+  - from: left_foot_out
+    to: stand_up
+    motions:                                   # right foot beside the left, chest off, stand
+      - {swing: r_foot, clearance: 0.06, duration: 3.0, touchdown: soft}
+      - {release: chest, retreat: 0.05, duration: 1.5}
+      - {move: pose, duration: 4.0}
+    done_when: {force_above: {l_foot: 300.0, r_foot: 300.0}}
+success:
+  final_contacts: {l_foot: platform.top, r_foot: platform.top}
+  only_final_contacts: true
+  pelvis_height_min: 0.8
+view: {yaw: -20.0, pitch: -15.0, distance: 2.8}
