@@ -312,7 +312,11 @@ def profile_run(loaded: LoadedTask, plan: dict[str, Any], seconds: float, top: i
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument(
-        "task", nargs="?", type=Path, default=ROOT / "tests" / "data" / "squat_task.yaml"
+        "task",
+        nargs="?",
+        type=Path,
+        default=ROOT / "tests" / "data" / "squat_task.yaml",
+        help="task file (default: tests/data/squat_task.yaml)",
     )
     parser.add_argument("--seconds", type=float, default=5.0, help="simulated time per loop")
     parser.add_argument("--profile", action="store_true", help="add a cProfiled run")

@@ -22,8 +22,8 @@ phases:
       - {point: pelvis_bottom, surface: seat_jig.top, at: [0.0, 0.0]}
       - {point: l_foot, surface: floor_pan.top, kind: planar, yaw: 0.0}
       - {point: r_foot, surface: floor_pan.top, kind: planar, yaw: 0.0}
-      - {point: l_wrist, surface: dash_bar.top}
-      - {point: r_wrist, surface: seat_frame.top}
+      - {point: l_wrist, surface: dash_bar.top, at: [-0.02, 0.29]}   # rear edge of the bar
+      - {point: r_wrist, surface: seat_frame.top, at: [0.22, 0.0]}   # front of the bolster
     nominal:
       - base: {position: [0.0, 0.0, 1.02]}
         joints: {l_leg_hpy: -1.5559, r_leg_hpy: -1.5559, l_leg_kny: 1.553, r_leg_kny: 1.553,
@@ -46,8 +46,8 @@ phases:
         surface: platform.top
         anchor: r_foot_toe
         region: {name: platform_toe_area, samples: 10, skip: 1}
-      - {point: l_wrist, surface: dash_bar.top}
-      - {point: r_wrist, surface: seat_frame.top}
+      - {point: l_wrist, surface: dash_bar.top, at: [-0.02, 0.29]}   # rear edge of the bar
+      - {point: r_wrist, surface: seat_frame.top, at: [0.22, 0.0]}   # front of the bolster
     nominal:
       - joints: {r_leg_hpx: -0.4, r_leg_hpz: -0.3}
     costs:
@@ -67,15 +67,12 @@ phases:
         surface: platform.top
         anchor: r_foot_toe
         region: {name: platform_toe_area, samples: 10, skip: 1}
-      - {point: l_wrist, surface: dash_bar.top}
-      - {point: r_wrist, surface: dash_bar.top}      # both wrists on the bar once standing
     nominal:
       - base: {position: [0.06, -0.04, 1.05], rpy: [0.0, 0.25, 0.0]}
         joints: {back_bky: 0.45, l_leg_hpy: -1.6, r_leg_hpy: -1.5, l_leg_kny: 1.7, r_leg_kny: 1.5,
                  l_leg_aky: -0.3, r_leg_aky: -0.3, r_leg_hpx: -0.35}
     costs:
       orientation: {pelvis: 5.0, l_foot: 5.0, r_foot: 5.0}
-      contact_force: {l_wrist: 1.0e-5, r_wrist: 1.0e-5}
       keep_out:                                # the paper's geometry costs
         - {point: l_knee, axis: x, max: 0.5, weight: 100.0}     # left knee behind the dash
         - {point: l_elbow, axis: z, min: 1.0, weight: 10.0}     # elbows up, off the seat
@@ -137,7 +134,9 @@ transitions:
     done_when: {force_above: {r_foot: 100.0}}
   - from: right_foot_out
     to: stand_up_inside
-    motions:                                   # hip off the jig, chest onto the bar
+    motions:          # wrists off, then hip off the jig and chest onto the bar
+      - {release: r_wrist, retreat: 0.06, duration: 1.0}
+      - {release: l_wrist, retreat: 0.06, duration: 1.0}
       - {move: pose, duration: 5.0}
     done_when: {force_above: {l_foot: 150.0, r_foot: 150.0}}
   - from: stand_up_inside

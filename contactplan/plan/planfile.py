@@ -51,8 +51,13 @@ def read_plan(path: Path) -> dict[str, Any]:
 
 
 def content_hash(loaded: LoadedTask) -> str:
-    """Hash of every input file and the planner version: equal hash, equal plan."""
+    """Hash of every input file, the planner's source and version: equal hash, equal plan."""
     digest = hashlib.sha256(__version__.encode())
+    # the planner's own code is an input too: a changed planner must not reuse an old plan
+    package = Path(__file__).resolve().parents[1]
+    for source in sorted([*package.glob("plan/*.py"), *package.glob("spec/*.py"),
+                          *package.glob("model/*.py")]):
+        digest.update(source.read_bytes())
     for path in loaded.files():
         digest.update(path.name.encode())
         digest.update(path.read_bytes())
