@@ -139,7 +139,12 @@ def run_planner(loaded, out: Path | None, workers: int | None, as_json: bool,
         except InfeasiblePlanError as exc:
             if out is not None:
                 write_plan(exc.document, out / "plan.json")
-            _phase_table(exc.reports)
+            if as_json:
+                json.dump({"feasible": False, "diagnosis": str(exc),
+                           "phases": [r.__dict__ for r in exc.reports]}, sys.stdout, indent=2)
+                sys.stdout.write("\n")
+            else:
+                _phase_table(exc.reports)
             typer.echo(f"error: no feasible plan: {exc}", err=True)
             raise typer.Exit(code=1) from None
         write_plan(document, cache)
@@ -193,10 +198,12 @@ def run(
     ] = None,
     gui: Annotated[bool, typer.Option("--gui", help="show the PyBullet window")] = False,
     seed: Annotated[int, typer.Option("--seed", help="sensor-noise seed")] = 0,
-    workers: Annotated[int | None, typer.Option("--workers", "-j")] = None,
+    workers: Annotated[
+        int | None, typer.Option("--workers", "-j", help="planning processes (default: all cores)")
+    ] = None,
     as_json: Annotated[bool, typer.Option("--json", help="print the summary as JSON")] = False,
     max_time: Annotated[
-        float | None, typer.Option("--max-time", help="stop after this simulated time [s]")
+        float | None, typer.Option("--max-time", help="stop after this simulated time (s)")
     ] = None,
 ) -> None:
     """Plan (or reuse the plan), execute on the emulator, log to run.mcap, judge success."""
@@ -211,6 +218,11 @@ def run(
         except PlanFileError as exc:
             typer.echo(f"error: {exc}", err=True)
             raise typer.Exit(code=2) from None
+        joints = [j.name for j in loaded.urdf.actuated]
+        if sorted(document.get("joint_names", [])) != sorted(joints):
+            typer.echo(f"error: {plan_file}: the plan is for another robot (its joints differ "
+                       f"from {loaded.urdf_path.name})", err=True)
+            raise typer.Exit(code=2)
     else:
         document, _ = guarded(lambda: run_planner(loaded, out, workers, True, False))
     if not as_json:

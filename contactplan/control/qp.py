@@ -4,8 +4,10 @@ Every tick solves  min sum_i w_i ||J_i qdot - kp (x_d - x) - kd (xdot_d - xdot)|
 + w_d ||B qdot||^2  subject to joint limits, then integrates q += qdot dT. PlaCo solves for a
 displacement dq = qdot dT, so each task is given the target x + dT (kp e + kd edot): its
 error is then exactly dT times Eq. 6's velocity target, and the regularization keeps its
-weight (the whole objective is scaled by dT^2). The floating base of the internal model is
-reset from the state estimator each tick, so x and xdot are feedback, not open-loop.
+weight (the whole objective is scaled by dT^2). By default (`base_feedback: tasks`) the
+internal model integrates its own floating base (Eq. 7) and the estimated pelvis position
+and the IMU orientation close the loop through the pelvis and torso tasks; with `reset` the
+model's base is overwritten by the estimate every tick.
 """
 
 from __future__ import annotations

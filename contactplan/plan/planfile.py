@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import math
 import os
 from pathlib import Path
 from typing import Any
@@ -31,10 +32,21 @@ def display_path(path: Path) -> str:
         return str(path.resolve())
 
 
+def _finite(value: Any) -> Any:
+    """JSON has no NaN or infinity: a failed candidate's undefined numbers become null."""
+    if isinstance(value, float):
+        return value if math.isfinite(value) else None
+    if isinstance(value, dict):
+        return {k: _finite(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_finite(v) for v in value]
+    return value
+
+
 def write_plan(document: dict[str, Any], path: Path) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_suffix(".json.tmp")
-    tmp.write_text(json.dumps(document, indent=1, allow_nan=False) + "\n")
+    tmp.write_text(json.dumps(_finite(document), indent=1, allow_nan=False) + "\n")
     tmp.replace(path)
 
 
