@@ -134,9 +134,11 @@ transitions:
     done_when: {force_above: {r_foot: 100.0}}
   - from: right_foot_out
     to: stand_up_inside
-    motions:          # wrists off, then hip off the jig and chest onto the bar
-      - {release: r_wrist, retreat: 0.06, duration: 1.0}
-      - {release: l_wrist, retreat: 0.06, duration: 1.0}
+    shift: 5.0        # stand up: the planned support pose is balanced on the feet alone,
+    motions:          # so hip and wrists hand their load over while the body rises
+      - {release: pelvis_bottom, retreat: 0.03, duration: 0.5}
+      - {release: r_wrist, retreat: 0.06, duration: 0.5}
+      - {release: l_wrist, retreat: 0.06, duration: 0.5}
       - {move: pose, duration: 5.0}
     done_when: {force_above: {l_foot: 150.0, r_foot: 150.0}}
   - from: stand_up_inside

@@ -9,6 +9,7 @@ labelled with the phase entered, as in the paper's Fig. 9.
 
 from __future__ import annotations
 
+import json
 import os
 import sys
 import tempfile
@@ -461,7 +462,8 @@ def snapshot_times(run: RunData, phases: list[dict[str, Any]]) -> list[tuple[flo
 def phase_snapshots(
     run: RunData, summary: dict[str, Any], path: Path, width: int = 320, height: int = 240
 ) -> Path:
-    """`phases.png`: the robot (ground-truth state) at every phase boundary."""
+    """`phases.png`: the robot (ground-truth state) at every phase boundary (the paper's
+    Fig. 8), followed by the plan's chosen pose of every phase (Figs. 6-7)."""
     if not run.has_tf:
         raise NothingToPlot("no /tf messages")
     urdf = run.attachment(is_urdf)
@@ -497,8 +499,37 @@ def phase_snapshots(
                     image = np.full((height, width, 3), 200, dtype=np.uint8)
                     caption += " (non-finite state)"
                 images.append(_labelled(image, caption))
+            images.extend(_planned_poses(run, urdf_path, environment, view, order, width,
+                                         height, render_configuration, camera_for))
     save_png(contact_sheet(images, columns=min(4, len(images))), path)
     return path
+
+
+def _planned_poses(run: RunData, urdf_path: Path, environment: Any, view: Any,
+                   order: list[str], width: int, height: int, render: Callable[..., Any],
+                   camera: Callable[..., Any]) -> list[np.ndarray]:
+    """The plan's chosen pose of every phase (the paper's Figs. 6-7), if the plan is attached."""
+    attachment = run.attachment(lambda a: Path(a.name).name == "plan.json")
+    if attachment is None:
+        return []
+    try:
+        plan = json.loads(attachment.data)
+        by_id = {c["id"]: c for phase in plan["phases"] for c in phase["candidates"]}
+        names = plan["joint_names"]
+    except (ValueError, KeyError, TypeError):
+        return []
+    images = []
+    for node in plan.get("sequence", []):
+        record = by_id.get(node)
+        if record is None:
+            continue
+        q = np.asarray(record["q"], dtype=float)
+        # plan q is in the plan's joint order; the renderer wants the URDF model order
+        joints = dict(zip(names, q[7:], strict=False))
+        q = np.concatenate([q[:7], [joints.get(n, 0.0) for n in order]])
+        image = render(urdf_path, environment, q, camera(q, view), width, height)
+        images.append(_labelled(image, f"plan: {node}"))
+    return images
 
 
 # --- all of them -------------------------------------------------------------------------------

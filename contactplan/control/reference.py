@@ -278,10 +278,17 @@ class ReferenceGenerator:
                 if soft:
                     compliant.add(name)
             elif window is not None and isinstance(window.motion, ReleaseMotion):
-                if t < window.start:
+                shift = segment.keyframes[1][0] if self.supports[segment.phase] is not None \
+                    else 0.0
+                if t < shift:
+                    # the body moves onto its support pose: this contact hands over its load
+                    # and lets the body take it along (no kinematic hold)
+                    support.append(name)
+                    self.unload[name] = 1.0 - t / shift
+                elif t < window.start and shift == 0.0:
                     points[frame] = self._target(a, frame, kind)
                     support.append(name)
-                elif t < window.end:
+                elif window.start <= t < window.end and shift == 0.0:
                     offset, rate = blend(np.zeros(3), window.motion.retreat * contact.normal,
                                          t - window.start, window.end - window.start)
                     points[frame] = PointTarget(pa + offset, rate, gains="hand_position")
