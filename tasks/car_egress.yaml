@@ -20,7 +20,7 @@ phases:
   - name: sit
     contacts:
       - {point: pelvis_bottom, surface: seat_jig.top, at: [0.0, 0.0]}
-      - {point: l_foot, surface: floor_pan.top, kind: planar, yaw: 0.0}
+      - {point: l_foot, surface: floor_pan.top, kind: planar, yaw: 0.0, at: [0.24, -0.25]}
       - {point: r_foot, surface: floor_pan.top, kind: planar, yaw: 0.0}
       - {point: l_wrist, surface: dash_bar.top, at: [-0.02, 0.29]}   # rear edge of the bar
       - {point: r_wrist, surface: seat_frame.top, at: [0.22, 0.0]}   # front of the bolster
@@ -40,7 +40,7 @@ phases:
   - name: right_foot_out
     contacts:
       - {point: pelvis_bottom, surface: seat_jig.top, at: [0.0, 0.0]}
-      - {point: l_foot, surface: floor_pan.top, kind: planar, yaw: 0.0}
+      - {point: l_foot, surface: floor_pan.top, kind: planar, yaw: 0.0, at: [0.24, -0.25]}
       - point: r_foot
         kind: planar
         surface: platform.top
@@ -58,10 +58,28 @@ phases:
         - {point: l_elbow, axis: z, min: 1.0, weight: 10.0}     # elbows up, off the seat
         - {point: r_elbow, axis: z, min: 1.0, weight: 10.0}
       collision: {weight: 1.0e4, margin: 0.01}
+  - name: lean_forward          # ours, between the paper's phases 1 and 2: the torso leans over
+    contacts:                   # the thighs while the hip is still on the jig
+      - {point: pelvis_bottom, surface: seat_jig.top, at: [0.0, 0.0]}
+      - {point: l_foot, surface: floor_pan.top, kind: planar, yaw: 0.0, at: [0.24, -0.25]}
+      - point: r_foot
+        kind: planar
+        surface: platform.top
+        anchor: r_foot_toe
+        region: {name: platform_toe_area, samples: 10, skip: 1}
+    nominal:
+      - base: {position: [0.02, 0.0, 1.01], rpy: [0.0, 0.35, 0.0]}   # pelvis rolled forward
+        joints: {back_bky: 0.5, l_leg_hpy: -1.61, r_leg_hpy: -1.5, l_arm_shx: -1.3,
+                 r_arm_shx: 1.3}
+    costs:
+      orientation: {l_foot: 5.0, r_foot: 5.0}   # no upright pelvis or torso: lean
+      keep_out:
+        - {point: l_knee, axis: x, max: 0.5, weight: 100.0}
+      collision: {weight: 1.0e4, margin: 0.01}
   - name: stand_up_inside
     contacts:
       - {point: chest, surface: dash_bar.back}
-      - {point: l_foot, surface: floor_pan.top, kind: planar, yaw: 0.0}
+      - {point: l_foot, surface: floor_pan.top, kind: planar, yaw: 0.0, at: [0.24, -0.25]}
       - point: r_foot
         kind: planar
         surface: platform.top
@@ -81,7 +99,7 @@ phases:
   - name: move_right_inside
     contacts:
       - {point: chest, surface: dash_bar.back}
-      - {point: l_foot, surface: floor_pan.top, kind: planar, yaw: 0.0}
+      - {point: l_foot, surface: floor_pan.top, kind: planar, yaw: 0.0, at: [0.24, -0.25]}
       - point: r_foot
         kind: planar
         surface: platform.top
@@ -133,13 +151,17 @@ transitions:
       - {move: pose, duration: 2.0}
     done_when: {force_above: {r_foot: 100.0}}
   - from: right_foot_out
-    to: stand_up_inside
-    shift: 5.0        # stand up: the planned support pose is balanced on the feet alone,
-    motions:          # so hip and wrists hand their load over while the body rises
-      - {release: pelvis_bottom, retreat: 0.03, duration: 0.5}
+    to: lean_forward
+    motions:                                   # wrists off, torso over the thighs
       - {release: r_wrist, retreat: 0.06, duration: 0.5}
       - {release: l_wrist, retreat: 0.06, duration: 0.5}
-      - {move: pose, duration: 5.0}
+      - {move: pose, duration: 4.0}
+  - from: lean_forward
+    to: stand_up_inside
+    shift: 5.0        # stand up: the planned support pose is balanced on the feet alone
+    motions:
+      - {release: pelvis_bottom, retreat: 0.03, duration: 0.5}
+      - {move: pose, duration: 4.0}
     done_when: {force_above: {l_foot: 150.0, r_foot: 150.0}}
   - from: stand_up_inside
     to: move_right_inside

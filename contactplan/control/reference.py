@@ -31,6 +31,7 @@ TOUCHDOWN_TIME = 0.8  # s of guarded descent (and compliant-ankle settling) afte
 SEARCH_DEPTH = 0.03  # m a landing foot may descend below its planned location to find contact
 ADMITTANCE = 4e-5  # m/s per N of foot force error
 ADMITTANCE_RANGE = 0.03  # m a supporting foot may be moved along its normal by admittance
+HANDOVER_SHARE = 1.0  # last part of a shift in which a released contact gives up its load
 DROP_SHARE = 0.3  # part of the final move over which a dropped contact gives up its load
 APPROACH_DISTANCE = 0.05  # m off the surface from which a new contact comes in
 TOUCH_FORCE_SHARE = 0.05  # share of the robot's weight that makes a foot count as landed
@@ -281,10 +282,11 @@ class ReferenceGenerator:
                 shift = segment.keyframes[1][0] if self.supports[segment.phase] is not None \
                     else 0.0
                 if t < shift:
-                    # the body moves onto its support pose: this contact hands over its load
-                    # and lets the body take it along (no kinematic hold)
+                    # the body moves onto its support pose and takes this contact along (no
+                    # kinematic hold); it carries what the balance needs, then hands over its
+                    # load in the last part of the shift
                     support.append(name)
-                    self.unload[name] = 1.0 - t / shift
+                    self.unload[name] = min(1.0, (1.0 - t / shift) / HANDOVER_SHARE)
                 elif t < window.start and shift == 0.0:
                     points[frame] = self._target(a, frame, kind)
                     support.append(name)
@@ -327,11 +329,15 @@ class ReferenceGenerator:
                     if progress < DROP_SHARE:
                         support.append(name)
                         self.unload[name] = 1.0 - progress / DROP_SHARE
-            else:  # a new contact: approach it from off its surface, with the body
+            else:  # a new contact: approach it from off its surface, with the final move
+                if not body_started:
+                    continue  # nothing to track yet: the body goes where the plan says
                 local = min(max(t - segment.body[0], 0.0), segment.body[1] - segment.body[0])
                 duration = segment.body[1] - segment.body[0]
                 normal = b.contacts[name].normal
-                position, rate = swing_path(pa, pb, normal, normal, APPROACH_DISTANCE, 0.0,
+                # from where the body has brought it (the pose before the final move)
+                start = self._keyframe_pose(segment, segment.keyframes[-2][1]).frames[frame][0]
+                position, rate = swing_path(start, pb, normal, normal, APPROACH_DISTANCE, 0.0,
                                             local, duration)
                 rotation = slerp(ra, rb, local, duration) if kind == "planar" else None
                 points[frame] = PointTarget(position, rate, rotation,

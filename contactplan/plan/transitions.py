@@ -37,6 +37,22 @@ def support_pose(ctx: Context, descriptor: CandidateDescriptor, q_start: list[fl
                  moving: list[str]) -> dict[str, Any]:
     """The pose balanced on the phase's contacts minus `moving`, as a plan record."""
     problem = build_problem(ctx, descriptor, {})
+    # every contact stays exactly where the chosen pose put it (free ones included): the
+    # support pose must be reachable without sliding anything
+    ctx.robot.update(np.asarray(q_start))
+    pinned = []
+    for c in problem.contacts:
+        if c.position is None:
+            anchor = ctx.robot.position(c.anchor)
+            normal = c.surface.normal
+            c = dataclasses.replace(
+                c, position=anchor - normal * float(normal @ (anchor - c.surface.origin)))
+        if c.kind == "planar" and c.yaw is None:
+            x_axis = ctx.robot.rotation(c.frame)[:, 0]
+            c = dataclasses.replace(c, yaw=float(np.arctan2(x_axis @ c.surface.v_axis,
+                                                            x_axis @ c.surface.u_axis)))
+        pinned.append(c)
+    problem = dataclasses.replace(problem, contacts=pinned)
     remaining = [c for c in problem.contacts if c.name not in moving]
     points = sum(len(c.force_frames) for c in remaining)
     weight = ctx.robot.mass * 9.81
