@@ -144,7 +144,7 @@ class Executor:
                 sensors.imu_angular_velocity,
                 {c.frame for c in support} | self.reference.planted)
             t2 = time.perf_counter()
-            tau_d = self.statics.update(estimate.q(), support, reference.torques,
+            tau_d = self.statics.update(self.qp.q, support, reference.torques,
                                         self.reference.unload)
             self._comply(support)
             airborne = self.feet - {c.name for c in support} - {
