@@ -121,7 +121,6 @@ def judge_success(loaded: LoadedTask, truth: Truth, result: ExecutionResult,
     if result.phases_entered != [p.name for p in task.phases]:
         return False, f"entered phases {result.phases_entered}, not all in order"
     assert robot.spec is not None
-    surfaces = {f"{b.name}": b for b in loaded.environment.bodies}
     touching: dict[str, set[str]] = {}
     for c in truth.contacts:
         if c.normal_force > 1.0:
@@ -139,7 +138,6 @@ def judge_success(loaded: LoadedTask, truth: Truth, result: ExecutionResult,
             extra = bodies - ({expected_links[link]} if link in expected_links else set())
             if extra:
                 return False, f"{link} still touches {sorted(extra)} at the end"
-    del surfaces
     robot.update(truth.q)
     rotation = robot.rotation(robot.spec.base_link)
     tilt = float(np.arccos(np.clip(rotation[2, 2], -1, 1)))

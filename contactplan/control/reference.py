@@ -480,17 +480,14 @@ class ReferenceGenerator:
         local = min(max(t - window.start, 0.0), 3 * third)
         lateral = ra[:, 1]
         heel_angle = np.arcsin(min(motion.heel_lift / 0.26, 0.9))  # ~sole length
-        if local < third:
+        if local < third:  # toe down: heel up about the foot's lateral axis
             angle, _ = blend(np.zeros(1), np.array([heel_angle]), local, third)
             rotation = pin.exp3(angle[0] * lateral) @ ra
-            yaw_rotation = ra
-        elif local < 2 * third:
-            yaw_rotation = slerp(ra, rb, local - third, third)
-            rotation = pin.exp3(heel_angle * yaw_rotation[:, 1]) @ yaw_rotation
-        else:
+        elif local < 2 * third:  # turn on the toe
+            turned = slerp(ra, rb, local - third, third)
+            rotation = pin.exp3(heel_angle * turned[:, 1]) @ turned
+        else:  # toe up: heel down
             angle, _ = blend(np.array([heel_angle]), np.zeros(1), local - 2 * third, third)
-            yaw_rotation = rb
             rotation = pin.exp3(angle[0] * rb[:, 1]) @ rb
-        del yaw_rotation
         position = pivot(pa, ra, toe_a, rotation)
         return PointTarget(position, rotation=rotation, gains="foot_position")
