@@ -40,11 +40,14 @@ def swing_path(start: np.ndarray, end: np.ndarray, normal_start: np.ndarray,
     """
     up = np.array([0.0, 0.0, 1.0])
     apex = max(float(start @ up), float(end @ up)) + clearance
+    # both inner control points at the height that puts the curve's midpoint at the apex
+    height = (apex - 0.125 * (float(start @ up) + float(end @ up))) / 0.75
+    height = max(height, float(start @ up) + lift, float(end @ up) + lift)
     p0 = start
     p1 = start + lift * normal_start
-    p1 = p1 + (apex - float(p1 @ up)) * up / 0.75
+    p1 = p1 + (height - float(p1 @ up)) * up
     p2 = end + lift * normal_end
-    p2 = p2 + (apex - float(p2 @ up)) * up / 0.75
+    p2 = p2 + (height - float(p2 @ up)) * up
     p3 = end
     s, ds = min_jerk(t / duration if duration > 0 else 1.0)
     rate = ds / duration if duration > 0 else 0.0

@@ -1,0 +1,49 @@
+"""The phase state machine: order, completion conditions, timeouts, aborts."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from contactplan.control.fsm import Observation, PhaseStateMachine
+from contactplan.control.reference import segments
+from contactplan.spec.project import load_task
+
+TASK = Path(__file__).parent / "data" / "squat_task.yaml"
+
+
+def _machine() -> PhaseStateMachine:
+    task = load_task(TASK).task
+    fsm = PhaseStateMachine(task, segments(task, [True] * (len(task.phases) - 1)))
+    fsm.begin(0.0)
+    return fsm
+
+
+def _run(fsm: PhaseStateMachine, until: float, force: float, error: float = 0.0,
+         tilt: float = 0.0) -> None:
+    t = 0.0
+    while t < until and not (fsm.finished or fsm.aborted):
+        fsm.tick(Observation(t, error, tilt, {"l_foot": 900.0, "r_foot": force}))
+        t += 0.01
+
+
+def test_phases_are_entered_in_order_once_the_foot_carries_load() -> None:
+    fsm = _machine()
+    _run(fsm, 60.0, force=500.0)
+    assert fsm.finished and fsm.aborted is None
+    assert fsm.entered == ["stand", "foot_on_step"]
+    events = [(e.phase, e.event) for e in fsm.events]
+    assert events[0] == ("stand", "enter") and ("stand", "exit") in events
+
+
+def test_a_foot_that_never_lands_times_out_with_the_reason() -> None:
+    fsm = _machine()
+    _run(fsm, 120.0, force=0.0)
+    assert fsm.aborted is not None and "timed out" in fsm.aborted
+    assert "r_foot carries 0 N" in fsm.aborted
+    assert fsm.entered == ["stand"]
+
+
+def test_tilt_aborts_immediately() -> None:
+    fsm = _machine()
+    _run(fsm, 5.0, force=500.0, tilt=1.0)
+    assert fsm.aborted is not None and "tilt" in fsm.aborted
