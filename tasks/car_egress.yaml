@@ -20,13 +20,14 @@ phases:
   - name: sit
     contacts:
       - {point: pelvis_bottom, surface: seat_jig.top, at: [0.0, 0.0]}
-      - {point: l_foot, surface: floor_pan.top, kind: planar, yaw: 0.0, at: [0.24, -0.25]}
-      - {point: r_foot, surface: floor_pan.top, kind: planar, yaw: 0.0}
+      - {point: l_foot, surface: floor_pan.top, kind: planar, yaw: 0.0, at: [0.03, -0.25]}
+      - {point: r_foot, surface: floor_pan.top, kind: planar, yaw: 0.0, at: [0.03, -0.478]}
       - {point: l_wrist, surface: dash_bar.top, at: [-0.02, 0.29]}   # rear edge of the bar
       - {point: r_wrist, surface: seat_frame.top, at: [0.22, 0.0]}   # front of the bolster
     nominal:
       - base: {position: [0.0, 0.0, 1.02]}
-        joints: {l_leg_hpy: -1.5559, r_leg_hpy: -1.5559, l_leg_kny: 1.553, r_leg_kny: 1.553,
+        joints: {l_leg_hpy: -1.5559, r_leg_hpy: -1.5559, l_leg_kny: 2.15, r_leg_kny: 2.15,
+                 l_leg_aky: -0.55, r_leg_aky: -0.55,   # feet pulled back under the knees
                  l_arm_shz: -0.8794, l_arm_shx: -0.9613, l_arm_ely: 0.8316, l_arm_elx: 2.2358,
                  r_arm_shz: -0.78, r_arm_shx: 1.2708, r_arm_ely: 2.6873, r_arm_elx: -1.3021}
     costs:
@@ -40,7 +41,7 @@ phases:
   - name: right_foot_out
     contacts:
       - {point: pelvis_bottom, surface: seat_jig.top, at: [0.0, 0.0]}
-      - {point: l_foot, surface: floor_pan.top, kind: planar, yaw: 0.0, at: [0.24, -0.25]}
+      - {point: l_foot, surface: floor_pan.top, kind: planar, yaw: 0.0, at: [0.03, -0.25]}
       - point: r_foot
         kind: planar
         surface: platform.top
@@ -61,7 +62,7 @@ phases:
   - name: lean_forward          # ours, between the paper's phases 1 and 2: the torso leans over
     contacts:                   # the thighs while the hip is still on the jig
       - {point: pelvis_bottom, surface: seat_jig.top, at: [0.0, 0.0]}
-      - {point: l_foot, surface: floor_pan.top, kind: planar, yaw: 0.0, at: [0.24, -0.25]}
+      - {point: l_foot, surface: floor_pan.top, kind: planar, yaw: 0.0, at: [0.03, -0.25]}
       - point: r_foot
         kind: planar
         surface: platform.top
@@ -79,7 +80,7 @@ phases:
   - name: stand_up_inside
     contacts:
       - {point: chest, surface: dash_bar.back}
-      - {point: l_foot, surface: floor_pan.top, kind: planar, yaw: 0.0, at: [0.24, -0.25]}
+      - {point: l_foot, surface: floor_pan.top, kind: planar, yaw: 0.0, at: [0.03, -0.25]}
       - point: r_foot
         kind: planar
         surface: platform.top
@@ -99,7 +100,7 @@ phases:
   - name: move_right_inside
     contacts:
       - {point: chest, surface: dash_bar.back}
-      - {point: l_foot, surface: floor_pan.top, kind: planar, yaw: 0.0, at: [0.24, -0.25]}
+      - {point: l_foot, surface: floor_pan.top, kind: planar, yaw: 0.0, at: [0.03, -0.25]}
       - point: r_foot
         kind: planar
         surface: platform.top
@@ -161,18 +162,19 @@ transitions:
     shift: 5.0        # stand up: the planned support pose is balanced on the feet alone
     motions:
       - {release: pelvis_bottom, retreat: 0.03, duration: 0.5}
-      - {move: pose, duration: 4.0}
-    done_when: {force_above: {l_foot: 150.0, r_foot: 150.0}}
+      - {move: pose, duration: 6.0}
+    done_when: {force_above: {l_foot: 150.0, r_foot: 150.0}, tracking_error_below: 0.15}
   - from: stand_up_inside
     to: move_right_inside
     motions:                                   # slide the chest right, forearms on the bar
       - {move: pose, duration: 4.0}
+    done_when: {tracking_error_below: 0.15}
   - from: move_right_inside
     to: left_foot_out
     motions:
       - {swing: l_foot, clearance: 0.08, duration: 3.0, touchdown: soft}
       - {move: pose, duration: 2.0}
-    done_when: {force_above: {l_foot: 100.0}}
+    done_when: {force_above: {l_foot: 100.0}, tracking_error_below: 0.15}
   - from: left_foot_out
     to: stand_up
     motions:                                   # right foot beside the left, chest off, stand
@@ -180,6 +182,7 @@ transitions:
       - {release: chest, retreat: 0.05, duration: 1.5}
       - {move: pose, duration: 4.0}
     done_when: {force_above: {l_foot: 300.0, r_foot: 300.0}}
+abort: {tracking_error_above: 0.25}   # the body lags a large move by up to ~15 cm
 success:
   final_contacts: {l_foot: platform.top, r_foot: platform.top}
   only_final_contacts: true

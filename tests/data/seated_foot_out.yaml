@@ -9,12 +9,13 @@ phases:
     contacts:
       - {point: pelvis_bottom, surface: seat_jig.top, at: [0.0, 0.0]}
       - {point: l_foot, surface: floor_pan.top, kind: planar, yaw: 0.0}
-      - {point: r_foot, surface: floor_pan.top, kind: planar, yaw: 0.0}
+      - {point: r_foot, surface: floor_pan.top, kind: planar, yaw: 0.0, at: [0.03, -0.478]}
       - {point: l_wrist, surface: dash_bar.top}
       - {point: r_wrist, surface: seat_frame.top}
     nominal:
       - base: {position: [0.0, 0.0, 1.02]}
-        joints: {l_leg_hpy: -1.5559, r_leg_hpy: -1.5559, l_leg_kny: 1.553, r_leg_kny: 1.553,
+        joints: {l_leg_hpy: -1.5559, r_leg_hpy: -1.5559, l_leg_kny: 2.15, r_leg_kny: 2.15,
+                 l_leg_aky: -0.55, r_leg_aky: -0.55,   # feet pulled back under the knees
                  l_arm_shz: -0.8794, l_arm_shx: -0.9613, l_arm_ely: 0.8316, l_arm_elx: 2.2358,
                  r_arm_shz: -0.78, r_arm_shx: 1.2708, r_arm_ely: 2.6873, r_arm_elx: -1.3021}
     costs:
