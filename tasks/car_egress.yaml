@@ -163,7 +163,7 @@ transitions:
     motions:
       - {release: pelvis_bottom, retreat: 0.03, duration: 0.5}
       - {move: pose, duration: 6.0}
-    done_when: {force_above: {l_foot: 150.0, r_foot: 150.0}, tracking_error_below: 0.15}
+    done_when: {force_above: {l_foot: 80.0, r_foot: 80.0}, tracking_error_below: 0.15}
   - from: stand_up_inside
     to: move_right_inside
     motions:                                   # slide the chest right, forearms on the bar

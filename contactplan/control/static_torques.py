@@ -23,7 +23,8 @@ def _expr(a: np.ndarray, b: np.ndarray) -> placo.Expression:
     return e
 
 
-FOOT_PRESS_SHARE = 0.12  # of the robot's weight, per supporting foot
+FOOT_PRESS_SHARE = 0.12
+TORQUE_MARGIN = 0.9  # share of each joint's effort limit the static torques may use  # of the robot's weight, per supporting foot
 
 
 class StaticTorques:
@@ -98,6 +99,14 @@ class StaticTorques:
                                        for p in points]),
                             np.zeros(len(rows_t))])
         problem.add_constraint(_expr(a, b) <= 0)
+        # joint torques within the effort limits (soft, stiff): never plan loads the actuators
+        # cannot carry, e.g. an elbow leaning on a bar
+        joint_map = jt[6:] @ rotation
+        limit = robot.effort * TORQUE_MARGIN
+        over = np.vstack([-joint_map, joint_map])
+        bound = np.concatenate([gravity[6:] - limit, -gravity[6:] - limit])
+        problem.add_constraint(_expr(over / robot.effort.max(), bound / robot.effort.max())
+                               <= 0).configure("soft", 1e3)
         weights = np.tile([1.0, 10.0, 10.0], m) / (robot.mass * 9.81)
         problem.add_constraint(_expr(np.diag(weights), np.zeros(3 * m)) == 0).configure(
             "soft", 1.0)
