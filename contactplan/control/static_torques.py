@@ -23,8 +23,8 @@ def _expr(a: np.ndarray, b: np.ndarray) -> placo.Expression:
     return e
 
 
-FOOT_PRESS_SHARE = 0.12
-TORQUE_MARGIN = 0.9  # share of each joint's effort limit the static torques may use  # of the robot's weight, per supporting foot
+FOOT_PRESS_SHARE = 0.12  # of the robot's weight, per supporting foot
+TORQUE_MARGIN = 0.9  # share of each joint's effort limit the static torques may use
 
 
 class StaticTorques:
