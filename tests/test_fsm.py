@@ -47,3 +47,14 @@ def test_tilt_aborts_immediately() -> None:
     fsm = _machine()
     _run(fsm, 5.0, force=500.0, tilt=1.0)
     assert fsm.aborted is not None and "tilt" in fsm.aborted
+
+
+def test_a_transition_held_back_by_its_motions_still_times_out() -> None:
+    fsm = _machine()
+    t = 0.0
+    while t < 120.0 and not (fsm.finished or fsm.aborted):
+        if fsm.segment.kind == "transition":
+            fsm.start = t  # an executor holding the motion clock (body never on its support)
+        fsm.tick(Observation(t, 0.0, 0.0, {"l_foot": 900.0, "r_foot": 500.0}))
+        t += 0.01
+    assert fsm.aborted is not None and "before its motions finished" in fsm.aborted

@@ -26,7 +26,7 @@ from contactplan.control.reference import (
 from contactplan.control.servo import Servo
 from contactplan.control.static_torques import StaticTorques
 from contactplan.model.robot import RobotModel, rotation_from_quat
-from contactplan.spec.task import TaskSpec
+from contactplan.spec.task import SwingMotion, TaskSpec
 
 
 @dataclass
@@ -84,11 +84,31 @@ class Executor:
         assert robot.spec is not None
         self.servo = Servo(robot, robot.spec.soft_touchdown_kf)
         self.inputs = inputs
+        self._reached = -1  # index of the segment whose support pose was reached
         self.feet = set(robot.spec.feet)
         self.observer = observer
         self.profile = profile
         self.timings: dict[str, list[float]] = {"qp": [], "estimator": [], "servo": [],
                                                  "hardware": [], "tick": []}
+
+    def _wait_for_support(self, now: float, error: float) -> None:
+        """Hold a transition's clock at the end of its shift until the body is on the support
+        pose: a contact must not lift while the robot still leans on it (a timeout, not a
+        fall, ends a wait that never succeeds)."""
+        segment = self.fsm.segment
+        if segment.kind != "transition" or segment.transition is None or not any(
+                isinstance(w.motion, SwingMotion) for w in segment.windows):
+            return  # releases hand their load over during the shift itself
+        if self.reference.supports[segment.phase] is None:
+            return
+        shift_end = segment.keyframes[1][0]
+        local = self.fsm.local_time(now)
+        if self._reached == self.fsm.index or local < shift_end - self.dt:
+            return
+        if error <= segment.transition.support_tolerance:
+            self._reached = self.fsm.index  # on the support pose: let the motions run
+        else:
+            self.fsm.start = now - (shift_end - self.dt)  # hold the clock at the shift's end
 
     def _reference(self, now: float) -> tuple[Reference, list[str], set[str]]:
         segment = self.fsm.segment
@@ -135,6 +155,7 @@ class Executor:
                     held = self._safe_hold()
                 reference, support_names, compliant = held
             else:
+                self._wait_for_support(now, errors[-1] if errors else 0.0)
                 reference, support_names, compliant = self._reference(now)
             if self.inputs is not None:
                 self.inputs.apply(now, reference, self.robot)

@@ -38,7 +38,8 @@ class PhaseStateMachine:
     task: TaskSpec
     segments: list[Segment]
     index: int = 0
-    start: float = 0.0
+    start: float = 0.0  # origin of the segment's motion clock (may be held back by the executor)
+    entered_at: float = 0.0  # when the segment began, for timeouts
     done_since: float | None = None
     aborted: str | None = None
     finished: bool = False
@@ -51,6 +52,7 @@ class PhaseStateMachine:
 
     def begin(self, time: float) -> None:
         self.start = time
+        self.entered_at = time
         self._enter(time, self.segment.phase)
 
     def _enter(self, time: float, phase: int) -> None:
@@ -83,7 +85,14 @@ class PhaseStateMachine:
         else:
             assert transition is not None and limits is not None
             elapsed = self.local_time(obs.time)
-            if elapsed >= segment.duration:
+            if elapsed < segment.duration and obs.time - self.entered_at >= transition.timeout:
+                # the motions themselves did not finish in time (e.g. the body never reached
+                # its support pose, so the contact it leans on was never lifted)
+                self._abort(obs.time, phase_name,
+                            f"transition to '{transition.to}' timed out after "
+                            f"{transition.timeout:.0f} s before its motions finished "
+                            f"(tracking error {obs.tracking_error:.3f} m)")
+            elif elapsed >= segment.duration:
                 ok = obs.tracking_error <= limits.tracking_error_below and all(
                     obs.foot_forces.get(foot, 0.0) >= value
                     for foot, value in limits.force_above.items())
@@ -93,7 +102,7 @@ class PhaseStateMachine:
                     self.done_since = obs.time
                 if self.done_since is not None and obs.time - self.done_since >= limits.settle:
                     self._advance(obs.time)
-                elif elapsed >= transition.timeout:
+                elif obs.time - self.entered_at >= transition.timeout:
                     missing = [f"{foot} carries {obs.foot_forces.get(foot, 0.0):.0f} N < {v:.0f} N"
                                for foot, v in limits.force_above.items()
                                if obs.foot_forces.get(foot, 0.0) < v]
@@ -114,6 +123,7 @@ class PhaseStateMachine:
             return
         self.index += 1
         self.start = time
+        self.entered_at = time
         if segment.kind == "transition":
             self.events.append(PhaseEvent(time, self.task.phases[segment.phase].name, "exit"))
             self._enter(time, self.segment.phase)

@@ -300,6 +300,10 @@ class TransitionSpec(Spec):
     shift: Positive = Field(
         2.0, description="time to move onto the planned support pose before a contact lifts [s]"
     )
+    support_tolerance: Positive = Field(
+        0.06, description="pelvis tracking error under which the body counts as on its support "
+        "pose; the contacts wait to lift until then [m]"
+    )
     final_move: Positive = Field(
         2.5, description="time to move from the support pose to the next phase's pose [s] "
         "(when no 'move' motion is given)"
