@@ -148,6 +148,12 @@ def header() -> None:
     print(f"  {'[ms per tick]':<28}{'p50':>9}{'p99':>9}{'mean':>9}{'max':>9}{'calls':>8}")
 
 
+def new_emulator(loaded: LoadedTask, q0: np.ndarray) -> Emulator:
+    """A fresh emulator at the plan's first pose (each measured loop gets its own)."""
+    return Emulator(loaded.robot, loaded.environment, q0, urdf=loaded.urdf_path,
+                    dt=loaded.task.controller.dt)
+
+
 def run_executor(
     loaded: LoadedTask,
     plan: dict[str, Any],
@@ -162,13 +168,7 @@ def run_executor(
     """
     robot = RobotModel(loaded.urdf_path, loaded.robot)
     poses, supports = planned_poses(plan, robot, loaded.task)
-    emulator = Emulator(
-        loaded.robot,
-        loaded.environment,
-        poses[0].q,
-        urdf=loaded.urdf_path,
-        dt=loaded.task.controller.dt,
-    )
+    emulator = new_emulator(loaded, poses[0].q)
     with emulator:
         logger = RunLogger(log_dir / "run.mcap") if log_dir is not None else None
         recorder = (
@@ -218,13 +218,7 @@ def run_bare_pd(loaded: LoadedTask, plan: dict[str, Any], seconds: float) -> dic
     poses, _ = planned_poses(plan, robot, loaded.task)
     gains = robot.servo_gains()
     q_ref, tau_ff = poses[0].q[7:].copy(), poses[0].torques.copy()
-    emulator = Emulator(
-        loaded.robot,
-        loaded.environment,
-        poses[0].q,
-        urdf=loaded.urdf_path,
-        dt=loaded.task.controller.dt,
-    )
+    emulator = new_emulator(loaded, poses[0].q)
     reads, laws, steps, ticks = [], [], [], []
     with emulator:
         n = round(seconds / emulator.dt)
