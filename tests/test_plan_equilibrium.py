@@ -91,3 +91,34 @@ def test_sequence_visits_one_feasible_pose_per_phase(planned: tuple[dict, dict])
     for node, phase in zip(plan["sequence"], plan["phases"], strict=True):
         cand = next(c for c in phase["candidates"] if c["id"] == node)
         assert cand["feasible"]
+
+
+def test_kept_feet_do_not_slide_along_the_sequence(planned: tuple[dict, dict]) -> None:
+    """Oracle: pinocchio FK of the chosen poses; a foot in both phases of a transition that
+    does not swing it stays within the task's kept-contact tolerance."""
+    plan, _ = planned
+    loaded = load_task(TASK)
+    urdf = Path(plan["robot_urdf"])
+    if not urdf.is_absolute():
+        urdf = Path.cwd() / urdf
+    model = pin.buildModelFromUrdf(str(urdf), pin.JointModelFreeFlyer())
+    data = model.createData()
+    by_id = {c["id"]: c for phase in plan["phases"] for c in phase["candidates"]}
+    soles = {name: foot.sole for name, foot in loaded.robot.feet.items()}
+    tolerance = loaded.task.connectivity.kept_contact_tolerance
+    swung = {t.from_: {getattr(m, "swing", None) for m in t.motions} for t in loaded.task.transitions}
+
+    def sole_position(node: str, foot: str) -> np.ndarray:
+        pin.framesForwardKinematics(model, data, np.array(by_id[node]["q"]))
+        return data.oMf[model.getFrameId(soles[foot])].translation.copy()
+
+    kept_checked = 0
+    phases = loaded.task.phases
+    for k in range(len(phases) - 1):
+        feet_a = {c.point for c in phases[k].contacts if c.kind == "planar"}
+        feet_b = {c.point for c in phases[k + 1].contacts if c.kind == "planar"}
+        for foot in (feet_a & feet_b) - swung.get(phases[k].name, set()):
+            a, b = plan["sequence"][k], plan["sequence"][k + 1]
+            assert np.linalg.norm(sole_position(a, foot) - sole_position(b, foot)) <= tolerance
+            kept_checked += 1
+    assert kept_checked >= 1

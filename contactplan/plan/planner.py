@@ -27,8 +27,15 @@ from contactplan.plan.candidates import (
     phase_candidates,
 )
 from contactplan.plan.evaluate import Context, evaluate, evaluate_in_worker, init_worker
-from contactplan.plan.graph import NodeData, best_sequence, build_pose_graph, connectivity_costs
+from contactplan.plan.graph import (
+    InfeasibleSequenceError,
+    NodeData,
+    best_sequence,
+    build_pose_graph,
+    connectivity_costs,
+)
 from contactplan.plan.graph import value_iteration as run_value_iteration
+from contactplan.plan.kept import disconnect_slides, kept_contacts
 from contactplan.plan.planfile import PLAN_FORMAT, display_path
 from contactplan.plan.transitions import moving_points, support_pose
 from contactplan.spec.project import LoadedTask
@@ -51,9 +58,13 @@ class PhaseReport:
 class InfeasiblePlanError(Exception):
     """Some phase has no feasible candidate; carries a per-phase diagnosis."""
 
-    def __init__(self, reports: list[PhaseReport], document: dict[str, Any]) -> None:
+    def __init__(self, reports: list[PhaseReport], document: dict[str, Any],
+                 message: str | None = None) -> None:
         self.reports = reports
         self.document = document
+        if message is not None:
+            super().__init__(message)
+            return
         bad = [r for r in reports if r.feasible == 0]
         lines = []
         for r in bad:
@@ -146,7 +157,11 @@ def plan_task(loaded: LoadedTask, workers: int | None = None,
     if any(r.feasible == 0 for r in reports):
         document["planning_time"] = time.perf_counter() - started
         raise InfeasiblePlanError(reports, document)
-    sequence, total, sweeps = best_pose_sequence(loaded, by_phase)
+    try:
+        sequence, total, sweeps = best_pose_sequence(loaded, by_phase)
+    except InfeasibleSequenceError:
+        document["planning_time"] = time.perf_counter() - started
+        raise InfeasiblePlanError(reports, document, disconnection(loaded, by_phase)) from None
     document["transitions"] = support_poses(loaded, descriptors, by_phase, sequence)
     document["sequence"] = sequence
     document["total_cost"] = total
@@ -177,6 +192,29 @@ def support_poses(loaded: LoadedTask, descriptors: list[CandidateDescriptor],
     return out
 
 
+def disconnection(loaded: LoadedTask, by_phase: list[list[dict[str, Any]]]) -> str:
+    """Why no sequence crosses every phase: the first transition whose kept contacts slide
+    between every pair of feasible poses (with the smallest slide found)."""
+    tolerance = loaded.task.connectivity.kept_contact_tolerance or 0.0
+    for k in range(len(by_phase) - 1):
+        a = [r for r in by_phase[k] if r["feasible"]]
+        b = [r for r in by_phase[k + 1] if r["feasible"]]
+        kept = kept_contacts(loaded.task, k)
+        if not kept or not a or not b:
+            continue
+        ka = np.array([[r["points"][n] for n in kept] for r in a])
+        kb = np.array([[r["points"][n] for n in kept] for r in b])
+        slide = np.linalg.norm(ka[:, None] - kb[None], axis=-1).max(axis=-1)
+        if slide.min() > tolerance:
+            names = ", ".join(kept)
+            return (f"transition '{loaded.task.phases[k].name}' -> "
+                    f"'{loaded.task.phases[k + 1].name}': every pair of feasible poses moves a "
+                    f"kept contact ({names}) by more than {tolerance} m (smallest: "
+                    f"{slide.min():.3f} m); sample those contacts at the same locations in both "
+                    "phases, or raise connectivity.kept_contact_tolerance")
+    return "no sequence of connected poses crosses every phase"
+
+
 def best_pose_sequence(loaded: LoadedTask, by_phase: list[list[dict[str, Any]]]
                        ) -> tuple[list[str], float, int]:
     """Value iteration over the layered pose graph of the feasible candidates."""
@@ -191,7 +229,14 @@ def best_pose_sequence(loaded: LoadedTask, by_phase: list[list[dict[str, Any]]]
         pb = np.array([[r["points"][n] for n in names] for r in b]).reshape(len(b), len(names), 3)
         ja = np.array([r["q"][7:] for r in a])
         jb = np.array([r["q"][7:] for r in b])
-        matrices.append(connectivity_costs(pa, pb, ja, jb, w1, w2))
+        cost = connectivity_costs(pa, pb, ja, jb, w1, w2)
+        tolerance = loaded.task.connectivity.kept_contact_tolerance
+        if tolerance is not None:
+            kept = kept_contacts(loaded.task, k)
+            ka = np.array([[r["points"][n] for n in kept] for r in a]).reshape(len(a), len(kept), 3)
+            kb = np.array([[r["points"][n] for n in kept] for r in b]).reshape(len(b), len(kept), 3)
+            cost = disconnect_slides(cost, ka, kb, tolerance)
+        matrices.append(cost)
     graph = build_pose_graph([[NodeData(r["id"], r["pose_cost"]) for r in layer]
                               for layer in layers], matrices)
     _, _, sweeps = run_value_iteration(graph)

@@ -59,7 +59,7 @@ class ContactSpec(Spec):
     """One contact of a mode: a robot point (or foot sole) on an environment surface."""
 
     point: str = Field(description="robot point, or foot name for a planar contact")
-    surface: str = Field(description="environment surface, e.g. 'platform.top'")
+    surface: str = Field(description="environment surface, e.g. 'table.top'")
     kind: Literal["point", "planar"] = Field(
         "point", description="point: a 3-D point force; planar: a foot sole flat on the surface"
     )
@@ -175,7 +175,7 @@ class TorqueLimitPolicySpec(Spec):
     raise_: dict[str, Positive] = Field(
         default_factory=dict,
         alias="raise",
-        description="cost path (e.g. 'orientation.utorso' or 'nominal') -> factor",
+        description="cost path (e.g. 'orientation.<link>' or 'nominal') -> factor",
     )
     attempts: Annotated[int, Field(ge=0)] = Field(
         2, description="re-optimizations at most; attempt k multiplies the weights by factor^k"
@@ -396,6 +396,12 @@ class ConnectivitySpec(Spec):
     joint_weight: NonNegative = Field(1.0e1, description="w2")
     points: list[str] | None = Field(
         None, description="robot points p_i; default: every contact point of either phase"
+    )
+    kept_contact_tolerance: Positive | None = Field(
+        0.03,
+        description="a planar contact (foot) kept through a transition (in both phases, not "
+        "swung, released or rotated) may not move more than this between the two poses [m]: "
+        "such pairs are not connected, since a loaded foot does not slide; null: no such rule",
     )
 
 
