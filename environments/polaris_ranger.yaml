@@ -116,10 +116,13 @@ bodies:
 
 regions:
   # Where the right toe lands when the seated robot puts its right foot out: world
-  # x 0.45..0.65, y -0.55..-0.35, i.e. 0.20..0.40 m right of the seat jig's edge (y = -0.15),
-  # so the whole sole (13 cm wide) lands on the platform, clear of the floor pan's edge.
+  # x 0.42..0.58, y -0.64..-0.52, i.e. 0.37..0.49 m right of the seat jig's edge (y = -0.15).
+  # Far enough right that the left sole (13 cm wide) later lands beside the right foot, fully
+  # on the platform (left sole centre at y -0.38), and near enough that the seated right leg
+  # reaches it without its thigh hitting the seat frame. Smaller than the paper's 0.2 x 0.2 m:
+  # a larger square puts half its samples out of reach or under the left foot.
   # On platform.top, u = +x and v = +y from the platform's top centre (0.45, -0.60).
   platform_toe_area:
     surface: platform.top
-    center: [0.10, 0.15]
-    size: [0.2, 0.2]
+    center: [0.05, 0.02]
+    size: [0.16, 0.12]

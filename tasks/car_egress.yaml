@@ -8,12 +8,14 @@
 # poses, cost weights, fixed contact locations, timings) is our choice, commented where it
 # matters. Sample count: the paper used 50; we use 10 per phase to keep `run` quick on two
 # cores (raise `samples` to 50 for the paper's search; the plan is cached either way).
+# From stand_up_inside on, obstacles are kept 5 cm away (collision margin) instead of 1 cm:
+# the executed body deviates from the plan by a few centimetres and the cab roof is low.
 #
 # World frame (environments/polaris_ranger.yaml): x forward, y left, z up; the robot sits
 # facing +x and leaves to its right (-y).
 name: car_egress
-description: Get out of a utility vehicle onto an egress platform, using hip, chest, wrists,
-  forearms and feet as contacts.
+description: Get out of a utility vehicle onto an egress platform, using hip, chest, wrists
+  and feet as contacts.
 robot: ../robots/atlas/robot.yaml
 environment: ../environments/polaris_ranger.yaml
 phases:
@@ -96,7 +98,7 @@ phases:
         - {point: l_knee, axis: x, max: 0.5, weight: 100.0}     # left knee behind the dash
         - {point: l_elbow, axis: z, min: 1.0, weight: 10.0}     # elbows up, off the seat
         - {point: r_elbow, axis: z, min: 1.0, weight: 10.0}
-      collision: {weight: 1.0e4, margin: 0.01}
+      collision: {weight: 1.0e4, margin: 0.05}
   - name: move_right_inside
     contacts:
       - {point: chest, surface: dash_bar.back}
@@ -106,36 +108,35 @@ phases:
         surface: platform.top
         anchor: r_foot_toe
         region: {name: platform_toe_area, samples: 10, skip: 1}
-      - {point: l_forearm, surface: dash_bar.top}
-      - {point: r_forearm, surface: dash_bar.top}
+    # the paper also rests both arms on the bar here; on the emulator the hands then jam on
+    # the dashboard and push the chest off the bar, so the arms stay free (see docs)
     nominal:
       - like: stand_up_inside
-        base: {position: [0.15, -0.25, 1.15], rpy: [0.0, 0.3, 0.0]}
+        base: {position: [0.15, -0.42, 1.12], rpy: [0.0, 0.3, 0.0]}   # over the right foot
     costs:
       orientation: {pelvis: 5.0, l_foot: 5.0, r_foot: 5.0}
-      contact_force: {l_forearm: 1.0e-5, r_forearm: 1.0e-5}
-      collision: {weight: 1.0e4, margin: 0.01}
+      contact_force: {l_foot: 1.0e-4}   # unload the left foot: it lifts next
+      collision: {weight: 1.0e4, margin: 0.05}
   - name: left_foot_out
     contacts:
       - {point: chest, surface: dash_bar.back}
-      - {point: l_foot, surface: platform.top, kind: planar, yaw: 0.0}   # free: the optimizer places it
+      # the left sole lands 15 cm left of the right toe's region (no overlap), fully on the
+      # platform; the same `at` in stand_up keeps it there (a kept foot may not slide)
+      - {point: l_foot, surface: platform.top, kind: planar, yaw: 0.0, at: [-0.03, 0.22]}
       - point: r_foot
         kind: planar
         surface: platform.top
         anchor: r_foot_toe
         region: {name: platform_toe_area, samples: 10, skip: 1}
-      - {point: l_forearm, surface: dash_bar.top}
-      - {point: r_forearm, surface: dash_bar.top}
     nominal:
       - like: move_right_inside
-        base: {position: [0.15, -0.35, 1.15], rpy: [0.0, 0.3, 0.0]}
+        base: {position: [0.15, -0.40, 1.15], rpy: [0.0, 0.3, 0.0]}
     costs:
       orientation: {pelvis: 5.0, l_foot: 5.0, r_foot: 5.0}
-      contact_force: {l_forearm: 1.0e-5, r_forearm: 1.0e-5}
-      collision: {weight: 1.0e4, margin: 0.01}
+      collision: {weight: 1.0e4, margin: 0.05}
   - name: stand_up
     contacts:
-      - {point: l_foot, surface: platform.top, kind: planar, yaw: 0.0}
+      - {point: l_foot, surface: platform.top, kind: planar, yaw: 0.0, at: [-0.03, 0.22]}
       - {point: r_foot, surface: platform.top, kind: planar, yaw: 0.0}
     nominal:
       - base: {position: [0.18, -0.55, 1.3]}
@@ -143,7 +144,7 @@ phases:
                  l_leg_aky: -0.3, r_leg_aky: -0.3}
     costs:
       orientation: {utorso: 10.0, pelvis: 10.0, l_foot: 5.0, r_foot: 5.0}
-      collision: {weight: 1.0e4, margin: 0.01}
+      collision: {weight: 1.0e4, margin: 0.05}
 transitions:
   - from: sit
     to: right_foot_out
@@ -166,7 +167,7 @@ transitions:
     done_when: {force_above: {l_foot: 80.0, r_foot: 80.0}, tracking_error_below: 0.15}
   - from: stand_up_inside
     to: move_right_inside
-    motions:                                   # slide the chest right, forearms on the bar
+    motions:                                   # slide the chest right along the bar
       - {move: pose, duration: 4.0}
     done_when: {tracking_error_below: 0.15}
   - from: move_right_inside

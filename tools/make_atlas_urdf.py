@@ -47,7 +47,7 @@ FOOT_BOX_TOP = -0.02  # foot frame z of the side box top
 FOOT_BOX_LIFT = 0.006  # side box bottom above the sole plane (>= 5 mm: spheres carry the sole)
 FOREARM_FRAME_Y = -0.15  # mid forearm, larm frame
 WRIST_FRAME_Y = -0.27  # 3 cm proximal of the wrist joint, on the ufarm cylinder
-CHEST_Z = 0.20  # chest frame height on the torso box front face (the lower chest plate, which
+CHEST_Z = 0.34  # chest frame height on the torso box front face (the chest plate, which
 # rests on a dashboard bar while the robot crouches), utorso frame
 
 FRAME_MASS = 1e-4  # PyBullet gives an inertial-less link 1 kg: keep frames weightless

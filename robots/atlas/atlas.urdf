@@ -1221,7 +1221,7 @@
     </inertial>
   </link>
   <joint name="chest_fixed" type="fixed">
-    <origin xyz="0.18 0 0.2" rpy="0 0 0" />
+    <origin xyz="0.18 0 0.34" rpy="0 0 0" />
     <parent link="utorso" />
     <child link="chest" />
   </joint>
