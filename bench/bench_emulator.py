@@ -22,8 +22,10 @@ sys.path.insert(0, str(ROOT / "tests"))
 from test_emulator import FLAT, StandingPD, standing_pose  # noqa: E402
 
 from contactplan.emulator import Emulator  # noqa: E402
-from contactplan.emulator.emulator import load_spec  # noqa: E402
 from contactplan.spec.robot import RobotSpec  # noqa: E402
+from contactplan.spec.urdf_source import locate_urdf, prepare_urdf  # noqa: E402
+from contactplan.spec.validate import validate_source  # noqa: E402
+from contactplan.spec.yaml_source import load_yaml  # noqa: E402
 
 
 def _stats(name: str, samples: list[float]) -> None:
@@ -37,8 +39,9 @@ def main() -> None:
     parser.add_argument("--robot", type=Path, default=ROOT / "robots" / "atlas" / "robot.yaml")
     args = parser.parse_args()
 
-    spec: RobotSpec = load_spec(args.robot, RobotSpec)
-    urdf = (args.robot.parent / spec.urdf).resolve()
+    source = load_yaml(args.robot)
+    spec: RobotSpec = validate_source(RobotSpec, source)
+    urdf = prepare_urdf(spec, locate_urdf(spec, args.robot, source), source)
     q0 = standing_pose(urdf, spec)
     control = StandingPD(spec, urdf, q0)
     with Emulator(spec, FLAT, q0, urdf=urdf) as emu:

@@ -11,7 +11,15 @@ the CPU time of the process and its workers (CPU/wall near the worker count mean
 workers had the cores; near 1 with 2 workers means something else had the other core),
 the speed-up of the best runs, and whether every plan equals the first. Then
 ``bench/bench_value_iteration.py --layers 6 --nodes 1000`` runs as it is (it is the
-value-iteration benchmark; this one only reports it). Timings are reported, not asserted.
+value-iteration benchmark; this one only reports it, against the 1 s target on the path the
+planner takes: cost arrays, no networkx graph). Timings are reported, not asserted.
+
+``--baseline REV`` also plans the same task file with the code of git revision REV (``git
+archive`` of the repository into a temporary directory) or of a directory REV holding a
+``contactplan`` package, in a subprocess with that code first on ``PYTHONPATH``, interleaved
+with the current code; it reports the ratios of wall and CPU times and whether both give the
+same candidates and sequence. The baseline's code must accept the task file (a revision
+older than a spec field the task uses cannot load it).
 """
 
 from __future__ import annotations
@@ -24,8 +32,10 @@ import os
 import pstats
 import re
 import resource
+import shutil
 import subprocess
 import sys
+import tarfile
 import tempfile
 import time
 from dataclasses import dataclass
@@ -125,14 +135,59 @@ def _cpu_seconds() -> float:
     return own.ru_utime + own.ru_stime + children.ru_utime + children.ru_stime
 
 
+def export_revision(revision: str, directory: Path) -> Path:
+    """The repository at `revision` (its tracked files), unpacked into `directory`."""
+    archive = subprocess.run(
+        ["git", "-C", str(ROOT), "archive", "--format=tar", revision],
+        capture_output=True, check=True,
+    ).stdout
+    with tarfile.open(fileobj=io.BytesIO(archive)) as tar:
+        tar.extractall(directory, filter="data")
+    return directory
+
+
+def plan_in_subprocess(code: Path, task: Path, workers: int, out: Path) -> PlanRun:
+    """`plan_once` run by the planner code in `code` (first on PYTHONPATH), in a new process."""
+    environment = dict(os.environ, PYTHONPATH=os.pathsep.join(
+        [str(code)] + [p for p in os.environ.get("PYTHONPATH", "").split(os.pathsep) if p]))
+    subprocess.run(
+        [sys.executable, str(Path(__file__).resolve()), "--plan-once", str(task), str(workers),
+         str(out)],
+        env=environment, cwd=str(code), check=True,
+    )
+    record = json.loads(out.read_text())
+    if not Path(record["code"]).is_relative_to(code.resolve()):
+        raise RuntimeError(f"the baseline ran {record['code']}, not the code in {code}")
+    return PlanRun(record["wall"], record["candidates"], record["cpu"], record["document"],
+                   record["feasible"])
+
+
+def _plan_once_to_file(task: Path, workers: int, out: Path) -> None:
+    """Entry point of `plan_in_subprocess` (``--plan-once``): which contactplan ran is
+    recorded so that a baseline cannot silently fall back to the current code."""
+    import contactplan
+
+    run = plan_once(task, workers)
+    out.write_text(json.dumps({
+        "wall": run.wall, "candidates": run.candidates, "cpu": run.cpu, "feasible": run.feasible,
+        "document": run.document, "code": str(Path(contactplan.__file__).resolve()),
+    }, default=float))
+
+
+def same_candidates(a: dict[str, Any], b: dict[str, Any]) -> bool:
+    """Every candidate's record equal (timings aside)."""
+    return _strip_timing(a)["phases"] == _strip_timing(b)["phases"]
+
+
 def candidate_time(document: dict[str, Any]) -> tuple[int, float]:
     """Number of candidates and the sum of their solve times (optimizer only) [s]."""
     candidates = [c for phase in document["phases"] for c in phase["candidates"]]
     return len(candidates), float(sum(c["solve_time"] for c in candidates))
 
 
-def run_value_iteration(layers: int, nodes: int) -> float | None:
-    """Run bench_value_iteration.py; print its report; return its best_sequence time [s]."""
+def run_value_iteration(layers: int, nodes: int) -> tuple[float, float] | None:
+    """Run bench_value_iteration.py; print its report; return the seconds of the planner's
+    path (cost arrays + value iteration) and of `best_sequence` on the networkx graph."""
     script = Path(__file__).resolve().parent / "bench_value_iteration.py"
     out = subprocess.run(
         [sys.executable, str(script), "--layers", str(layers), "--nodes", str(nodes)],
@@ -144,8 +199,11 @@ def run_value_iteration(layers: int, nodes: int) -> float | None:
     if out.returncode != 0:
         print(out.stderr.rstrip(), file=sys.stderr)
         return None
-    found = re.search(r"best_sequence from the graph:\s+([\d.]+) ms", out.stdout)
-    return float(found.group(1)) / 1e3 if found else None
+    planner_path = re.search(r"planner total \(pose_layers \+ VI\):\s+([\d.]+) ms", out.stdout)
+    graph_path = re.search(r"best_sequence from the graph:\s+([\d.]+) ms", out.stdout)
+    if not planner_path or not graph_path:
+        return None
+    return float(planner_path.group(1)) / 1e3, float(graph_path.group(1)) / 1e3
 
 
 def profile_plan(task: Path, top: int) -> None:
@@ -161,6 +219,31 @@ def profile_plan(task: Path, top: int) -> None:
         start = next(i for i, line in enumerate(lines) if "ncalls" in line)
         print(f"\nserial plan, top {top} by {key}:")
         print("\n".join(lines[start : start + top + 1]))
+
+
+def report_baseline(revision: str, runs: dict[int, list[PlanRun]],
+                    baseline: dict[int, list[PlanRun]]) -> None:
+    """Baseline revision vs the current code, best runs per worker count."""
+    print(f"\nbaseline: the code of {revision}, same task file, interleaved with the runs above")
+    print(
+        f"{'workers':>7} {'baseline s':>11} {'current s':>10} {'speed-up':>9} "
+        f"{'baseline CPU s':>15} {'current CPU s':>14} {'CPU ratio':>10}"
+    )
+    for workers in runs:
+        old = min(baseline[workers], key=lambda r: r.wall)
+        new = min(runs[workers], key=lambda r: r.wall)
+        print(
+            f"{workers:7d} {old.wall:11.2f} {new.wall:10.2f} {old.wall / new.wall:8.2f}x "
+            f"{old.cpu:15.2f} {new.cpu:14.2f} {old.cpu / new.cpu:9.2f}x"
+        )
+    first = runs[next(iter(runs))][0].document
+    old_first = baseline[next(iter(baseline))][0].document
+    print(
+        f"same candidates as the baseline (every record, timings aside): "
+        f"{same_candidates(first, old_first)}; same sequence: "
+        f"{first.get('sequence') == old_first.get('sequence')} "
+        f"(total cost {first.get('total_cost')} vs {old_first.get('total_cost')})"
+    )
 
 
 def main() -> None:
@@ -180,9 +263,23 @@ def main() -> None:
     parser.add_argument("--skip-value-iteration", action="store_true")
     parser.add_argument("--profile", action="store_true", help="cProfile one serial plan")
     parser.add_argument("--top", type=int, default=20)
+    parser.add_argument(
+        "--baseline",
+        metavar="REV",
+        default=None,
+        help="also plan with the code of git revision (or directory) REV, and compare",
+    )
+    parser.add_argument("--plan-once", nargs=3, metavar=("TASK", "WORKERS", "OUT"),
+                        help=argparse.SUPPRESS)
     args = parser.parse_args()
+    if args.plan_once:
+        task, workers, out = args.plan_once
+        _plan_once_to_file(Path(task), int(workers), Path(out))
+        return
     with tempfile.TemporaryDirectory() as directory:
-        run(args, with_samples(args.task or default_task(), args.samples, Path(directory)))
+        task = args.task or default_task()
+        args.reference_task = task.stem == "car_egress"
+        run(args, with_samples(task, args.samples, Path(directory)))
 
 
 def run(args: argparse.Namespace, task: Path) -> None:
@@ -194,8 +291,15 @@ def run(args: argparse.Namespace, task: Path) -> None:
 
     if not args.skip_plan:
         runs: dict[int, list[PlanRun]] = {w: [] for w in args.workers}
+        baseline: dict[int, list[PlanRun]] = {w: [] for w in args.workers}
         reference: dict[str, Any] | None = None
         same = True
+        scratch = Path(tempfile.mkdtemp(prefix="bench_plan_"))
+        code = None
+        if args.baseline and (Path(args.baseline) / "contactplan").is_dir():
+            code = Path(args.baseline).resolve()
+        elif args.baseline:
+            code = export_revision(args.baseline, scratch / "code")
         for _ in range(args.repeat):
             for workers in args.workers:
                 result = plan_once(task, workers)
@@ -203,6 +307,9 @@ def run(args: argparse.Namespace, task: Path) -> None:
                 clean = _strip_timing(result.document)
                 reference = reference or clean
                 same &= clean == reference
+                if code is not None:
+                    out = scratch / f"baseline_{workers}.json"
+                    baseline[workers].append(plan_in_subprocess(code, task, workers, out))
         first = runs[args.workers[0]][0]
         feasible = all(r.feasible for rs in runs.values() for r in rs)
         n, solving = candidate_time(first.document)
@@ -232,7 +339,10 @@ def run(args: argparse.Namespace, task: Path) -> None:
                 f"{best[1].candidates / best[2].candidates:.2f}x"
             )
         print(f"every plan equal to the first (timings aside): {same}")
-        if 2 in best and task.stem == "car_egress":
+        if code is not None:
+            report_baseline(args.baseline, runs, baseline)
+        shutil.rmtree(scratch, ignore_errors=True)
+        if 2 in best and args.reference_task:
             reached_target = best[2].wall <= PLAN_TARGET
             print(
                 f"target whole car_egress plan <= {PLAN_TARGET:.0f} s on 2 workers: "
@@ -250,9 +360,12 @@ def run(args: argparse.Namespace, task: Path) -> None:
     )
     seconds = run_value_iteration(args.layers, args.nodes)
     if seconds is not None:
+        planner_path, graph_path = seconds
+        verdict = "met" if planner_path <= VALUE_ITERATION_TARGET else "MISSED"
         print(
-            f"target value iteration <= {VALUE_ITERATION_TARGET:.0f} s: "
-            f"{'met' if seconds <= VALUE_ITERATION_TARGET else 'MISSED'} ({seconds:.3f} s)"
+            f"target value iteration <= {VALUE_ITERATION_TARGET:.0f} s, as the planner runs it "
+            f"(pose_layers + sweeps): {verdict} ({planner_path:.3f} s; from a networkx graph: "
+            f"{graph_path:.3f} s)"
         )
     print(f"load average at end {os.getloadavg()[0]:.2f}")
 

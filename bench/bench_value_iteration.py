@@ -1,10 +1,12 @@
 """Micro-benchmark: value iteration on 6 layers x 1000 poses vs networkx Dijkstra.
 
 Run ``python bench/bench_value_iteration.py [--layers 6] [--nodes 1000]``. Reports the
-time of each step (connectivity costs, graph build, matrix extraction, sweeps) and the
-baseline, networkx ``single_source_dijkstra`` on the same graph with a super source and sink
-and node costs folded into the edge weight, and checks both find the same cost. The target
-is value iteration (extraction + sweeps) <= 1 s. Timings are reported, not asserted.
+time of each step (connectivity costs, graph build, matrix extraction, sweeps), the
+planner's own path (``pose_layers``: the cost arrays without a networkx graph, then the same
+value iteration), and the baseline, networkx ``single_source_dijkstra`` on the same graph
+with a super source and sink and node costs folded into the edge weight; checks all three
+find the same path and cost. The target is value iteration <= 1 s. Timings are reported,
+not asserted.
 """
 
 from __future__ import annotations
@@ -20,6 +22,7 @@ from contactplan.plan.graph import (
     build_pose_graph,
     connectivity_costs,
     layer_costs,
+    pose_layers,
     value_iteration,
 )
 
@@ -64,6 +67,14 @@ def main() -> None:
     path, total = best_sequence(graph)
     t_ours = time.perf_counter() - t0
 
+    # what the planner runs: the cost arrays straight from the matrices, no networkx graph
+    t0 = time.perf_counter()
+    arrays = pose_layers(layers, matrices)
+    t_arrays = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    path_arrays, total_arrays = best_sequence(arrays)
+    t_planner = time.perf_counter() - t0
+
     import networkx as nx
 
     pose = {node: d["pose_cost"] for node, d in graph.nodes(data=True)}
@@ -83,9 +94,13 @@ def main() -> None:
     print(f"layer_costs (extract matrices once): {t_extract * 1e3:8.1f} ms")
     print(f"value_iteration sweeps ({sweeps} sweeps):    {t_sweeps * 1e3:8.1f} ms")
     print(f"best_sequence from the graph:        {t_ours * 1e3:8.1f} ms  (target <= 1000 ms)")
+    print(f"pose_layers (arrays, no graph):      {t_arrays * 1e3:8.1f} ms")
+    print(f"best_sequence from the arrays:       {t_planner * 1e3:8.1f} ms  (the planner's path)")
+    print(f"planner total (pose_layers + VI):    {(t_arrays + t_planner) * 1e3:8.1f} ms")
     print(f"networkx dijkstra baseline:          {t_dijkstra * 1e3:8.1f} ms")
     print(f"ratio dijkstra / best_sequence:      {t_dijkstra / t_ours:8.1f}x")
     same = base_path[1:-1] == path and abs(length - total) <= 1e-9 * max(1.0, abs(total))
+    same &= path_arrays == path and total_arrays == total
     print(f"same path and cost as dijkstra:      {same} (cost {total:.6f})")
     if not same:
         raise SystemExit(1)

@@ -13,6 +13,7 @@ from contactplan.plan.graph import (
     build_pose_graph,
     connectivity_costs,
     layer_costs,
+    pose_layers,
     value_iteration,
 )
 
@@ -209,3 +210,59 @@ def test_connectivity_costs_validate_shapes() -> None:
         connectivity_costs(
             np.zeros((2, 3, 3)), np.zeros((2, 3, 3)), np.zeros((3, 1)), np.zeros((2, 1)), 1.0, 1.0
         )
+
+
+def networkx_oracle(layers: list[list[NodeData]], matrices: list[np.ndarray]) -> nx.DiGraph:
+    """The pose graph built edge by edge through networkx's public API."""
+    graph = nx.DiGraph(n_layers=len(layers))
+    for k, layer in enumerate(layers):
+        for i, node in enumerate(layer):
+            graph.add_node(node.id, phase=k, index=i, pose_cost=node.pose_cost, data=node.data)
+    for k, m in enumerate(matrices):
+        for i, u in enumerate(layers[k]):
+            for j, v in enumerate(layers[k + 1]):
+                if np.isfinite(m[i, j]):
+                    graph.add_edge(u.id, v.id, cost=float(m[i, j]))
+    return graph
+
+
+@pytest.mark.parametrize("seed", range(12))
+def test_graph_equals_edge_by_edge_networkx_and_pose_layers_equal_its_costs(seed: int) -> None:
+    rng = np.random.default_rng(100 + seed)
+    layers, matrices = random_layers(rng, int(rng.integers(1, 6)))
+    for m in matrices:
+        m[rng.random(m.shape) < 0.3] = np.inf
+    graph = build_pose_graph(layers, matrices)
+    oracle = networkx_oracle(layers, matrices)
+    assert nx.utils.graphs_equal(graph, oracle)
+    assert list(graph.edges(data=True)) == list(oracle.edges(data=True))
+    assert {v: dict(p) for v, p in graph.pred.items()} == {
+        v: dict(p) for v, p in oracle.pred.items()
+    }
+    graph.remove_edges_from(list(graph.edges)[:1])  # still a consistent networkx graph
+    assert nx.utils.graphs_equal(graph, nx.DiGraph(graph))
+    # the planner's path: cost arrays straight from the matrices, same numbers, same answer
+    fast = pose_layers(layers, matrices)
+    slow = layer_costs(oracle)
+    assert fast.ids == slow.ids
+    for a, b in zip(fast.pose_costs + fast.edge_costs, slow.pose_costs + slow.edge_costs,
+                    strict=True):
+        np.testing.assert_array_equal(a, b)
+    assert value_iteration(fast) == value_iteration(slow)
+    try:
+        expected = best_sequence(oracle)
+    except InfeasibleSequenceError:
+        with pytest.raises(InfeasibleSequenceError):
+            best_sequence(fast)
+    else:
+        assert best_sequence(fast) == expected
+
+
+def test_pose_layers_checks_like_build_pose_graph() -> None:
+    a, b = NodeData("a", 0.0), NodeData("b", 0.0)
+    with pytest.raises(ValueError, match="duplicate"):
+        pose_layers([[a], [NodeData("a", 1.0)]], [np.zeros((1, 1))])
+    with pytest.raises(ValueError, match="NaN"):
+        pose_layers([[a], [b]], [np.array([[np.nan]])])
+    with pytest.raises(InfeasibleSequenceError, match="1"):
+        pose_layers([[a], []], [np.zeros((1, 0))])

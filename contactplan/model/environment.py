@@ -264,6 +264,93 @@ def _sphere_sdf(local: FloatArray, radius: FloatArray) -> tuple[FloatArray, Floa
     return norm - radius, grad
 
 
+def _to_local(batch: _ShapeBatch, p: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """Coordinates of points (N, 3) in every body frame of a batch, one (N, B) array per axis.
+
+    The same products and sums, in the same order, as the einsum of `body_distances`.
+    """
+    dx = p[:, 0:1] - batch.position[:, 0]
+    dy = p[:, 1:2] - batch.position[:, 1]
+    dz = p[:, 2:3] - batch.position[:, 2]
+    rot = batch.rotation
+    return tuple(  # type: ignore[return-value]
+        (dx * rot[:, 0, i] + dy * rot[:, 1, i]) + dz * rot[:, 2, i] for i in range(3)
+    )
+
+
+def _box_distance(x: FloatArray, y: FloatArray, z: FloatArray, half: FloatArray) -> FloatArray:
+    """`_box_sdf`'s distance, per coordinate array: (N, B) -> (N, B)."""
+    qx, qy, qz = np.abs(x) - half[:, 0], np.abs(y) - half[:, 1], np.abs(z) - half[:, 2]
+    ox, oy, oz = np.maximum(qx, 0.0), np.maximum(qy, 0.0), np.maximum(qz, 0.0)
+    out_norm = np.sqrt((ox * ox + oy * oy) + oz * oz)
+    return out_norm + np.minimum(np.maximum(np.maximum(qx, qy), qz), 0.0)
+
+
+def _box_gradient(x: FloatArray, y: FloatArray, z: FloatArray, half: FloatArray) -> FloatArray:
+    """`_box_sdf`'s gradient (body frame) for single pairs: x, y, z (K,), half (K, 3).
+
+    The same operations on the same (K, 3) values, minus the distance and the error-state
+    context that `_box_sdf` needs for its broadcast shapes; it runs every optimizer iteration.
+    """
+    local = np.column_stack([x, y, z])
+    q = np.abs(local) - half
+    outside = np.maximum(q, 0.0)
+    out_norm = np.linalg.norm(outside, axis=-1)
+    sign = np.where(local >= 0.0, 1.0, -1.0)
+    positive = (out_norm > 0.0)[:, None]
+    grad_out = np.divide(sign * outside, out_norm[:, None], out=np.zeros_like(local),
+                         where=positive)
+    axis = np.argmax(q, axis=-1)
+    grad_in = sign[np.arange(len(axis)), axis][:, None] * _EYE[axis]
+    return np.where(positive, grad_out, grad_in)
+
+
+_EYE = np.eye(3)
+
+
+def _cylinder_distance(
+    x: FloatArray, y: FloatArray, z: FloatArray, radius: FloatArray, half_length: FloatArray
+) -> FloatArray:
+    """`_cylinder_sdf`'s distance, per coordinate array: (N, B) -> (N, B)."""
+    a = np.sqrt(x * x + y * y) - radius
+    b = np.abs(z) - half_length
+    out_norm = np.hypot(np.maximum(a, 0.0), np.maximum(b, 0.0))
+    return out_norm + np.minimum(np.maximum(a, b), 0.0)
+
+
+def _cylinder_gradient(
+    x: FloatArray, y: FloatArray, z: FloatArray, radius: FloatArray, half_length: FloatArray
+) -> FloatArray:
+    """`_cylinder_sdf`'s gradient (body frame) for single pairs: x, y, z, radius (K,).
+
+    The same operations on the same values as `_cylinder_sdf`, per component.
+    """
+    rho = np.sqrt(x * x + y * y)
+    round_ = rho > 0.0
+    rx = np.divide(x, rho, out=np.ones_like(rho), where=round_)  # (1, 0, 0) on the axis
+    ry = np.divide(y, rho, out=np.zeros_like(rho), where=round_)
+    az = np.where(z >= 0.0, 1.0, -1.0)
+    a = rho - radius
+    b = np.abs(z) - half_length
+    oa, ob = np.maximum(a, 0.0), np.maximum(b, 0.0)
+    out_norm = np.hypot(oa, ob)
+    positive = out_norm > 0.0
+    radial_side = a >= b
+    grad = np.empty((len(x), 3))
+    for i, (radial, axial) in enumerate(((rx, 0.0), (ry, 0.0), (0.0, az))):
+        grad_out = np.divide(oa * radial + ob * axial, out_norm, out=np.zeros_like(rho),
+                             where=positive)
+        grad_in = np.where(radial_side, radial, axial)
+        grad[:, i] = np.where(positive, grad_out, grad_in)
+    return grad
+
+
+def _sphere_gradient(x: FloatArray, y: FloatArray, z: FloatArray) -> FloatArray:
+    """`_sphere_sdf`'s gradient for single pairs."""
+    _, grad = _sphere_sdf(np.column_stack([x, y, z])[:, None, :], np.zeros(1))
+    return grad[:, 0, :]
+
+
 @dataclass(frozen=True)
 class DistanceQuery:
     """Result of a signed-distance query for N spheres."""
@@ -274,6 +361,58 @@ class DistanceQuery:
     """(N, 3) gradient of `distance` with respect to the sphere centre (unit vectors)."""
     body: list[str | None]
     """Name of the nearest body per sphere (`ground` for the ground; None if nothing)."""
+
+
+@dataclass(frozen=True, eq=False)
+class NearestBodies:
+    """Result of `Environment.nearest`: distances now, gradients for the spheres asked for.
+
+    An optimizer needs the gradient of the few spheres within its margin only; computing it
+    for all of them cost more than the distances.
+    """
+
+    environment: Environment
+    distance: FloatArray
+    """(N,) smallest signed distance to any considered body, minus the sphere radius [m]."""
+    column: NDArray[np.intp]
+    """(N,) nearest body as an index into `distance_names` (meaningless where inf)."""
+    local: tuple[FloatArray, FloatArray, FloatArray]  # (N, bodies) body-frame coordinates
+
+    def gradient(self, rows: ArrayLike | None = None) -> FloatArray:
+        """(K, 3) gradients of `distance` for `rows` (default: every sphere); zero where inf."""
+        env = self.environment
+        index = np.arange(len(self.distance)) if rows is None else np.asarray(rows, dtype=np.intp)
+        best = self.column[index]
+        ok = np.isfinite(self.distance[index])
+        grad = np.zeros((len(index), 3))
+        start = 0
+        lx, ly, lz = self.local
+        for shape, batch in env._batches.items():
+            stop = start + len(batch.names)
+            sel = np.flatnonzero((best >= start) & (best < stop) & ok)
+            if len(sel):
+                column = best[sel]
+                b = column - start  # position in the shape batch
+                i = index[sel]
+                local = (lx[i, column], ly[i, column], lz[i, column])
+                if shape == "box":
+                    g = _box_gradient(*local, batch.params[0][b])
+                elif shape == "cylinder":
+                    g = _cylinder_gradient(*local, batch.params[0][b], batch.params[1][b])
+                else:
+                    g = _sphere_gradient(*local)
+                grad[sel] = np.einsum("nij,nj->ni", batch.rotation[b], g)
+            start = stop
+        if env.ground_height is not None:
+            grad[(best == start) & ok, 2] = 1.0
+        return grad
+
+    def names(self) -> list[str | None]:
+        """Name of the nearest body per sphere (None where nothing was considered)."""
+        names = self.environment.distance_names
+        return [names[j] if ok else None
+                for j, ok in zip(self.column.tolist(), np.isfinite(self.distance).tolist(),
+                                 strict=True)]
 
 
 @dataclass(frozen=True, eq=False)
@@ -299,6 +438,14 @@ class Environment:
 
     def __post_init__(self) -> None:
         self._batches = self._make_batches()
+        # every body in column order, for one local-frame transform of all of them at once
+        batches = list(self._batches.values())
+        self._all_bodies = _ShapeBatch(
+            names=[n for b in batches for n in b.names],
+            position=np.concatenate([np.zeros((0, 3))] + [b.position for b in batches]),
+            rotation=np.concatenate([np.zeros((0, 3, 3))] + [b.rotation for b in batches]),
+            params=(),
+        )
         self.distance_names: list[str] = [n for b in self._batches.values() for n in b.names]
         """Column order of `body_distances` (bodies by shape, then `ground`)."""
         if self.ground_height is not None:
@@ -422,22 +569,17 @@ class Environment:
             return np.zeros((len(p), 0)), np.zeros((len(p), 0, 3))
         return np.concatenate(dists, axis=1), np.concatenate(grads, axis=1)
 
-    def query(
+    def exclusion_mask(
         self,
-        points: ArrayLike,
-        radii: ArrayLike | float = 0.0,
+        n: int,
         exclude: Collection[str] = (),
         exclude_per_point: Sequence[Iterable[str]] | None = None,
-    ) -> DistanceQuery:
-        """Nearest-body signed distance of spheres (centres (N, 3), radii (N,) or scalar).
+    ) -> NDArray[np.bool_]:
+        """(n, M) mask of the bodies ignored per point, columns in `distance_names` order.
 
-        `exclude` names bodies (or `ground`) ignored for every sphere, e.g. the seat the pelvis
-        sits on; `exclude_per_point[i]` adds names ignored for sphere i only. With nothing left
-        to collide with, the distance is +inf and the gradient zero.
+        What `query` builds from its name arguments; a caller that asks the same question many
+        times (an optimizer, every iteration) builds it once and passes it as `excluded`.
         """
-        p = np.atleast_2d(np.asarray(points, dtype=float))
-        n = len(p)
-        r = np.broadcast_to(np.asarray(radii, dtype=float), (n,))
         unknown = set(exclude) - set(self.distance_names)
         if exclude_per_point is not None:
             if len(exclude_per_point) != n:
@@ -446,24 +588,77 @@ class Environment:
                 unknown |= set(names) - set(self.distance_names)
         if unknown:
             raise KeyError(f"unknown bodies to exclude: {sorted(unknown)}")
-        d, g = self.body_distances(p)
-        if d.shape[1]:
-            column = {name: j for j, name in enumerate(self.distance_names)}
-            d = d.copy()
-            d[:, [column[name] for name in exclude]] = np.inf
-            if exclude_per_point is not None:
-                for i, names in enumerate(exclude_per_point):
-                    d[i, [column[name] for name in names]] = np.inf
-        if d.shape[1] == 0:
-            return DistanceQuery(np.full(n, np.inf), np.zeros((n, 3)), [None] * n)
+        column = {name: j for j, name in enumerate(self.distance_names)}
+        mask = np.zeros((n, len(self.distance_names)), dtype=bool)
+        mask[:, [column[name] for name in exclude]] = True
+        if exclude_per_point is not None:
+            for i, names in enumerate(exclude_per_point):
+                mask[i, [column[name] for name in names]] = True
+        return mask
+
+    def nearest(
+        self,
+        points: ArrayLike,
+        radii: ArrayLike | float = 0.0,
+        excluded: NDArray[np.bool_] | None = None,
+    ) -> NearestBodies:
+        """Distance of each sphere to its nearest body; gradients on request (`gradient`).
+
+        `excluded` is an (N, M) mask from `exclusion_mask`. Distances are computed for every
+        (sphere, body) pair with one numpy operation per coordinate; the arithmetic is that of
+        `body_distances`, so both give the same numbers to the last bit.
+        """
+        p = np.atleast_2d(np.asarray(points, dtype=float))
+        n = len(p)
+        r = np.asarray(radii, dtype=float)
+        if r.shape not in ((), (n,)):
+            r = np.broadcast_to(r, (n,))  # raises on a wrong count
+        m = len(self.distance_names)
+        if m == 0:
+            empty = np.zeros((n, 0))
+            return NearestBodies(self, np.full(n, np.inf), np.zeros(n, dtype=np.intp),
+                                 (empty, empty, empty))
+        d = np.empty((n, m))
+        lx, ly, lz = _to_local(self._all_bodies, p)  # (N, bodies) each, columns as `d`
+        start = 0
+        for shape, batch in self._batches.items():
+            stop = start + len(batch.names)
+            x, y, z = lx[:, start:stop], ly[:, start:stop], lz[:, start:stop]
+            if shape == "box":
+                d[:, start:stop] = _box_distance(x, y, z, batch.params[0])
+            elif shape == "cylinder":
+                d[:, start:stop] = _cylinder_distance(x, y, z, *batch.params)
+            else:
+                d[:, start:stop] = np.sqrt((x * x + y * y) + z * z) - batch.params[0]
+            start = stop
+        if self.ground_height is not None:
+            d[:, start] = p[:, 2] - self.ground_height
+        if excluded is not None:
+            d[excluded] = np.inf
         best = np.argmin(d, axis=1)
-        dist = d[np.arange(n), best]
-        finite = np.isfinite(dist)
-        grad = np.where(finite[:, None], g[np.arange(n), best], 0.0)
-        names: list[str | None] = [
-            self.distance_names[j] if ok else None for j, ok in zip(best, finite, strict=True)
-        ]
-        return DistanceQuery(dist - r, grad, names)
+        return NearestBodies(self, d[np.arange(n), best] - r, best, (lx, ly, lz))
+
+    def query(
+        self,
+        points: ArrayLike,
+        radii: ArrayLike | float = 0.0,
+        exclude: Collection[str] = (),
+        exclude_per_point: Sequence[Iterable[str]] | None = None,
+        excluded: NDArray[np.bool_] | None = None,
+    ) -> DistanceQuery:
+        """Nearest-body signed distance of spheres (centres (N, 3), radii (N,) or scalar).
+
+        `exclude` names bodies (or `ground`) ignored for every sphere, e.g. the seat the pelvis
+        sits on; `exclude_per_point[i]` adds names ignored for sphere i only; `excluded` is an
+        (N, M) mask from `exclusion_mask` (replaces both). With nothing left to collide with,
+        the distance is +inf and the gradient zero.
+        """
+        p = np.atleast_2d(np.asarray(points, dtype=float))
+        n = len(p)
+        if excluded is None:
+            excluded = self.exclusion_mask(n, exclude, exclude_per_point)
+        found = self.nearest(p, radii, excluded)
+        return DistanceQuery(found.distance, found.gradient(), found.names())
 
     def signed_distance(
         self,

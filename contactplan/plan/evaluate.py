@@ -60,6 +60,17 @@ def init_worker(task_path: str) -> None:
     _CONTEXT = Context.from_task(load_task(Path(task_path)))
 
 
+def adopt_context(ctx: Context) -> None:
+    """Process-pool initializer for forked workers: use the parent's models as they are.
+
+    With the fork start method the initializer's arguments are inherited, not pickled, so a
+    worker starts with the models the parent already built (building them takes longer than
+    a hundred candidates' worth of forking).
+    """
+    global _CONTEXT
+    _CONTEXT = ctx
+
+
 def evaluate_in_worker(descriptor: CandidateDescriptor) -> dict[str, Any]:
     assert _CONTEXT is not None, "init_worker was not called"
     return evaluate(_CONTEXT, descriptor)

@@ -35,6 +35,7 @@ __all__ = [
     "build_pose_graph",
     "connectivity_costs",
     "layer_costs",
+    "pose_layers",
     "value_iteration",
 ]
 
@@ -90,33 +91,24 @@ def connectivity_costs(
     return cost
 
 
-def build_pose_graph(
+def _checked_matrices(
     layers: Sequence[Sequence[NodeData]],
     connectivity: Connectivity | Sequence[FloatArray],
-) -> nx.DiGraph:
-    """Layered pose graph: one layer per phase, edges only from layer k to layer k+1.
-
-    ``connectivity`` is either a callable ``(layer_k, layer_k+1) -> (N_k, N_k+1)`` costs or the
-    precomputed list of those ``L - 1`` matrices. Non-finite pose costs and NaN edge costs are
-    rejected (an infeasible candidate should not be offered as a node); ``+inf`` edge costs
-    mean the two poses are not connected.
-    """
-    graph = nx.DiGraph(n_layers=len(layers))  # remembers layers that end up empty
+) -> list[FloatArray]:
+    """The ``L - 1`` connectivity matrices as float arrays, validated (see build_pose_graph)."""
     seen: set[Hashable] = set()
-    for k, layer in enumerate(layers):
-        for i, node in enumerate(layer):
+    for layer in layers:
+        for node in layer:
             if node.id in seen:
                 raise ValueError(f"duplicate node id {node.id!r}")
             if not np.isfinite(node.pose_cost):
                 raise ValueError(f"node {node.id!r} has non-finite pose cost {node.pose_cost}")
             seen.add(node.id)
-            graph.add_node(
-                node.id, phase=k, index=i, pose_cost=float(node.pose_cost), data=node.data
-            )
     if not callable(connectivity) and len(connectivity) != max(len(layers) - 1, 0):
         raise ValueError(
             f"need {max(len(layers) - 1, 0)} connectivity matrices, got {len(connectivity)}"
         )
+    matrices = []
     for k in range(len(layers) - 1):
         a, b = layers[k], layers[k + 1]
         raw = connectivity(a, b) if callable(connectivity) else connectivity[k]
@@ -127,13 +119,68 @@ def build_pose_graph(
             )
         if np.isnan(cost).any() or (cost == -np.inf).any():
             raise ValueError(f"connectivity {k}->{k + 1} contains NaN or -inf")
-        rows, cols = np.nonzero(np.isfinite(cost))
-        ids_a = [n.id for n in a]
-        ids_b = [n.id for n in b]
-        graph.add_edges_from(
-            (ids_a[i], ids_b[j], {"cost": c})
-            for i, j, c in zip(rows.tolist(), cols.tolist(), cost[rows, cols].tolist(), strict=True)
+        matrices.append(cost)
+    return matrices
+
+
+def pose_layers(
+    layers: Sequence[Sequence[NodeData]],
+    connectivity: Connectivity | Sequence[FloatArray],
+) -> LayerCosts:
+    """The layered pose graph as cost arrays, without building the networkx graph.
+
+    Same input and checks as :func:`build_pose_graph`, and ``pose_layers(layers, c)`` equals
+    ``layer_costs(build_pose_graph(layers, c))`` exactly, so value iteration gives the same
+    sequence either way. The planner uses this: at 1000 candidates per phase the networkx
+    graph has millions of edges and takes seconds to build, value iteration milliseconds.
+    """
+    matrices = _checked_matrices(layers, connectivity)
+    empty = [k for k, layer in enumerate(layers) if not layer]
+    if empty:
+        raise InfeasibleSequenceError(f"no candidate pose in phase(s) {empty}")
+    return LayerCosts(
+        ids=[[node.id for node in layer] for layer in layers],
+        pose_costs=[np.array([float(node.pose_cost) for node in layer], dtype=float)
+                    for layer in layers],
+        edge_costs=[m.copy() for m in matrices],  # finite or +inf (checked)
+    )
+
+
+def build_pose_graph(
+    layers: Sequence[Sequence[NodeData]],
+    connectivity: Connectivity | Sequence[FloatArray],
+) -> nx.DiGraph:
+    """Layered pose graph: one layer per phase, edges only from layer k to layer k+1.
+
+    ``connectivity`` is either a callable ``(layer_k, layer_k+1) -> (N_k, N_k+1)`` costs or the
+    precomputed list of those ``L - 1`` matrices. Non-finite pose costs and NaN edge costs are
+    rejected (an infeasible candidate should not be offered as a node); ``+inf`` edge costs
+    mean the two poses are not connected. For value iteration alone, :func:`pose_layers`
+    gives the same costs without the graph.
+    """
+    matrices = _checked_matrices(layers, connectivity)
+    graph = nx.DiGraph(n_layers=len(layers))  # remembers layers that end up empty
+    for k, layer in enumerate(layers):
+        graph.add_nodes_from(
+            (node.id, {"phase": k, "index": i, "pose_cost": float(node.pose_cost),
+                       "data": node.data})
+            for i, node in enumerate(layer)
         )
+    for k, cost in enumerate(matrices):
+        finite = np.isfinite(cost)
+        ids_b = [n.id for n in layers[k + 1]]
+        # networkx's own adjacency dicts, filled a row at a time: add_edges_from checks and
+        # copies per edge, ~4x slower at millions of edges. A DiGraph keeps one attribute
+        # dict per edge, shared by _succ[u][v] and _pred[v][u].
+        succ, pred = graph._succ, graph._pred
+        for i, node in enumerate(layers[k]):
+            cols = np.flatnonzero(finite[i])
+            targets = [ids_b[j] for j in cols.tolist()]
+            attrs = [{"cost": c} for c in cost[i, cols].tolist()]
+            succ[node.id].update(zip(targets, attrs, strict=True))
+            u = node.id
+            for v, attr in zip(targets, attrs, strict=True):
+                pred[v][u] = attr
     return graph
 
 

@@ -108,6 +108,148 @@ def contact_errors(robot: RobotModel, contacts: list[ContactTarget]) -> list[flo
     return errors
 
 
+@dataclass
+class _Setup:
+    """What one solve's QPs share: sizes and the rows that do not depend on q.
+
+    Built once per `solve` (a problem is not changed while it is being solved). Rows are the
+    ones the per-row code built, so the QPs are the same to the last bit.
+    """
+
+    problem: PoseProblem
+    blocks: _Blocks
+    force_frames: list[tuple[ContactTarget, str]]
+    force_balance: placo.Expression  # sum f = m g e_z, divided by m g
+    constant_inequalities: placo.Expression  # force boxes, joint limits, step bounds (b varies)
+    force_box_b: np.ndarray  # (6 m,)
+    damping: placo.Expression  # dq
+    force_regularization: placo.Expression  # f
+    nominal: placo.Expression  # joints (b varies)
+    contact_force: list[tuple[placo.Expression, float]]  # forces of named contacts, weights
+    excluded: np.ndarray | None  # (spheres, bodies) exclusion mask for the collision query
+    surfaces: list[_SurfaceAxes]  # per contact
+    moment: placo.Expression = field(default_factory=placo.Expression)  # reused every QP
+
+
+@dataclass(frozen=True)
+class _SurfaceAxes:
+    """A contact's surface frame, and the sole's side direction for a fixed yaw."""
+
+    normal: np.ndarray
+    u_axis: np.ndarray
+    v_axis: np.ndarray
+    origin: np.ndarray
+    half_extents: tuple[float, float]
+    side: np.ndarray | None  # normal x yaw direction (planar contact with a yaw)
+
+    @classmethod
+    def of(cls, c: ContactTarget) -> _SurfaceAxes:
+        normal = c.surface.normal
+        side = np.cross(normal, c.yaw_direction) if c.kind == "planar" and c.yaw is not None \
+            else None
+        return cls(normal, c.surface.u_axis, c.surface.v_axis, c.surface.origin,
+                   c.surface.half_extents, side)
+
+
+def _force_box_rows(blocks: _Blocks, force_frames: list[tuple[ContactTarget, str]]
+                    ) -> tuple[np.ndarray, np.ndarray]:
+    """The paper's box friction model as `A x + b <= 0` rows, per force point in order."""
+    rows, b = [], []
+    for k, (c, _) in enumerate(force_frames):
+        n, t1, t2 = c.surface.normal, c.surface.u_axis, c.surface.v_axis
+        rows += [blocks.on_f(k, -n), blocks.on_f(k, n)]
+        b += [np.array([c.force_min]), np.array([-c.force_max])]
+        for t in (t1, t2):
+            rows += [blocks.on_f(k, t - c.mu * n), blocks.on_f(k, -t - c.mu * n)]
+            b += [np.zeros(1), np.zeros(1)]
+    if not rows:
+        return np.zeros((0, blocks.n)), np.zeros(0)
+    return np.vstack(rows), np.concatenate(b)
+
+
+Soft = tuple[np.ndarray, np.ndarray, float] | tuple[placo.Expression, float]
+
+
+class _Rows:
+    """The constraints of one QP, collected in order and handed to placo in a few blocks.
+
+    placo stacks the hard equalities in the order they were added and the hard inequalities
+    likewise, each group separately, and adds each soft row to the objective in order. Stacked
+    blocks of hard rows therefore give the very same QP as one constraint per row (measured
+    bit-for-bit on a whole plan), for three or four calls instead of ~90; rows that
+    do not change within a solve come as ready-made placo expressions.
+    """
+
+    def __init__(self, blocks: _Blocks, soft_equalities: bool) -> None:
+        self.blocks = blocks
+        self.soft_equalities = soft_equalities
+        self.eq_a: list[np.ndarray] = []  # dq columns only (the force columns are zero)
+        self.eq_b: list[np.ndarray] = []
+        self.eq_tail: list[placo.Expression] = []  # after eq_a, in order
+        self.ineq_a: list[np.ndarray] = []
+        self.ineq_b: list[np.ndarray] = []
+        self.ineq_tail: list[placo.Expression] = []  # after ineq_a, in order
+        self.soft: list[Soft] = []
+
+    def equality(self, a: np.ndarray, b: np.ndarray) -> None:
+        """``a dq + b = 0`` (``a`` covers the dq columns only)."""
+        if self.soft_equalities:
+            self.soft.append((self.blocks.on_dq(a), b, HARD_WEIGHT))
+        else:
+            assert not self.eq_tail, "array rows after expression rows would change the order"
+            self.eq_a.append(np.atleast_2d(a))
+            self.eq_b.append(np.atleast_1d(b))
+
+    def equality_expression(self, expression: placo.Expression) -> None:
+        if self.soft_equalities:
+            self.soft.append((expression, HARD_WEIGHT))
+        else:
+            self.eq_tail.append(expression)
+
+    def inequality(self, a: np.ndarray, b: np.ndarray) -> None:
+        """``a x + b <= 0``."""
+        assert not self.ineq_tail, "array rows after expression rows would change the order"
+        self.ineq_a.append(np.atleast_2d(a))
+        self.ineq_b.append(np.atleast_1d(b))
+
+    def inequality_expression(self, expression: placo.Expression) -> None:
+        """``expression <= 0``."""
+        self.ineq_tail.append(expression)
+
+    def add_soft(self, a: np.ndarray, b: np.ndarray, weight: float) -> None:
+        if weight > 0:
+            self.soft.append((a, b, weight))
+
+    def add_soft_expression(self, expression: placo.Expression, weight: float) -> None:
+        if weight > 0:
+            self.soft.append((expression, weight))
+
+    def problem(self, n: int) -> tuple[placo.Problem, placo.Variable]:
+        qp = placo.Problem()
+        qp.regularization = 1e-12  # placo's default (1e-8) on forces in newtons biases poses
+        x = qp.add_variable(n)
+        if self.eq_a:
+            dq = np.vstack(self.eq_a)
+            a = np.zeros((len(dq), n))
+            a[:, :dq.shape[1]] = dq
+            qp.add_constraint(_expr(a, np.concatenate(self.eq_b)) == 0)
+        for expression in self.eq_tail:
+            qp.add_constraint(expression == 0)
+        if self.ineq_a:
+            qp.add_constraint(_expr(np.vstack(self.ineq_a), np.concatenate(self.ineq_b)) <= 0)
+        for expression in self.ineq_tail:
+            qp.add_constraint(expression <= 0)
+        for soft in self.soft:
+            if len(soft) == 2:
+                qp.add_constraint(soft[0] == 0).configure("soft", soft[1])
+            else:
+                qp.add_constraint(_expr(soft[0], soft[1]) == 0).configure("soft", soft[2])
+        return qp, x
+
+
+HARD_WEIGHT = 1e4  # weight of the equalities when a QP is retried with them soft
+
+
 class PostureOptimizer:
     """Solves pose problems for one robot in one environment (reusable across problems)."""
 
@@ -119,118 +261,143 @@ class PostureOptimizer:
         self.settings = settings or PostureSettings()
         self.weight = robot.mass * GRAVITY
         self._scale = 1.0
+        self._setup: _Setup | None = None
+
+    def _setup_for(self, problem: PoseProblem) -> _Setup:
+        """The rows shared by the QPs of one solve (rebuilt for every solve)."""
+        robot = self.robot
+        force_frames = [(c, f) for c in problem.contacts for f in c.force_frames]
+        m = len(force_frames)
+        blocks = _Blocks(robot.nv, m)
+        force_rows = np.zeros((3, blocks.n))
+        for k in range(m):
+            force_rows += blocks.on_f(k, np.eye(3))
+        boxes, box_b = _force_box_rows(blocks, force_frames)
+        joints = blocks.on_dq(np.hstack([np.zeros((robot.nj, 6)), np.eye(robot.nj)]))
+        eye = blocks.on_dq(np.eye(robot.nv))
+        reg = np.zeros((3 * m, blocks.n))
+        reg[:, robot.nv:] = np.eye(3 * m)
+        contact_force = []
+        k = 0
+        for c in problem.contacts:
+            weight = problem.costs.contact_force.get(c.name, 0.0)
+            for _ in c.force_frames:
+                if weight > 0:
+                    contact_force.append((_expr(blocks.on_f(k, np.eye(3)), np.zeros(3)), weight))
+                k += 1
+        inequalities = np.vstack([boxes, joints, -joints, eye, -eye])
+        excluded = None
+        if self.spheres is not None:
+            excluded = self.env.exclusion_mask(
+                len(self.spheres.radius), exclude_per_point=self._exclusions(problem))
+        return _Setup(
+            problem=problem,
+            blocks=blocks,
+            force_frames=force_frames,
+            force_balance=_expr(force_rows / self.weight, -np.array([0.0, 0.0, 1.0])),
+            constant_inequalities=_expr(inequalities, np.zeros(len(inequalities))),
+            force_box_b=box_b,
+            damping=_expr(eye, np.zeros(robot.nv)),
+            force_regularization=_expr(reg, np.zeros(3 * m)),
+            nominal=_expr(joints, np.zeros(robot.nj)),
+            contact_force=contact_force,
+            excluded=excluded,
+            surfaces=[_SurfaceAxes.of(c) for c in problem.contacts],
+        )
+
+    def _current_setup(self, problem: PoseProblem) -> _Setup:
+        if self._setup is None or self._setup.problem is not problem:
+            self._setup = self._setup_for(problem)
+        return self._setup
 
     # --- one QP --------------------------------------------------------------------------
 
     def _qp(self, problem: PoseProblem, q: np.ndarray, soft_equalities: bool
             ) -> tuple[np.ndarray, np.ndarray]:
         robot, s = self.robot, self.settings
+        setup = self._current_setup(problem)
         robot.update(q)
-        contacts = problem.contacts
-        force_frames = [(c, f) for c in contacts for f in c.force_frames]
-        m = len(force_frames)
-        blocks = _Blocks(robot.nv, m)
-        qp = placo.Problem()
-        qp.regularization = 1e-12  # placo's default (1e-8) on forces in newtons biases poses
-        x = qp.add_variable(blocks.n)
-        hard = "soft" if soft_equalities else "hard"
-        hard_weight = 1e4
-
-        def equality(a: np.ndarray, b: np.ndarray, scale: float = 1.0) -> None:
-            constraint = qp.add_constraint(_expr(a, b) == 0)
-            if soft_equalities:
-                constraint.configure(hard, hard_weight * scale)
-
-        def soft(a: np.ndarray, b: np.ndarray, weight: float) -> None:
-            if weight > 0:
-                qp.add_constraint(_expr(a, b) == 0).configure("soft", weight)
+        blocks = setup.blocks
+        m = len(setup.force_frames)
+        rows = _Rows(blocks, soft_equalities)
 
         # contact constraints
-        for c in contacts:
+        for c, axes in zip(problem.contacts, setup.surfaces, strict=True):
             jac = robot.jacobian(c.frame)
             p = robot.position(c.frame)
-            n = c.surface.normal
+            n = axes.normal
             if c.position is not None:
                 anchor_jac = robot.jacobian(c.anchor)[:3] if c.anchor != c.frame else jac[:3]
                 anchor = robot.position(c.anchor)
                 if c.kind == "planar":
                     # the sole plane is fixed by the rows below: pin the anchor's (u, v) only,
                     # plus the sole's height, so no row is redundant
-                    for axis in (c.surface.u_axis, c.surface.v_axis):
-                        equality(blocks.on_dq(axis @ anchor_jac),
-                                 np.array([axis @ (anchor - c.position)]))
-                    equality(blocks.on_dq(n @ jac[:3]), np.array([n @ (p - c.surface.origin)]))
+                    for axis in (axes.u_axis, axes.v_axis):
+                        rows.equality(axis @ anchor_jac,
+                                      np.array([axis @ (anchor - c.position)]))
+                    rows.equality(n @ jac[:3], np.array([n @ (p - axes.origin)]))
                 else:
-                    equality(blocks.on_dq(anchor_jac), anchor - c.position)
+                    rows.equality(anchor_jac, anchor - c.position)
             else:
-                equality(blocks.on_dq(n @ jac[:3]), np.array([n @ (p - c.surface.origin)]))
-                local = p - c.surface.origin
-                for axis, half in ((c.surface.u_axis, c.surface.half_extents[0]),
-                                   (c.surface.v_axis, c.surface.half_extents[1])):
+                rows.equality(n @ jac[:3], np.array([n @ (p - axes.origin)]))
+                local = p - axes.origin
+                for axis, half in ((axes.u_axis, axes.half_extents[0]),
+                                   (axes.v_axis, axes.half_extents[1])):
                     row = blocks.on_dq(axis @ jac[:3])
                     coordinate = float(axis @ local)
                     if abs(coordinate) <= half:  # stay on the surface
-                        qp.add_constraint(_expr(row, np.array([coordinate - half])) <= 0)
-                        qp.add_constraint(_expr(-row, np.array([-coordinate - half])) <= 0)
+                        rows.inequality(row, np.array([coordinate - half]))
+                        rows.inequality(-row, np.array([-coordinate - half]))
                     else:  # off its edge: pull it back on (a hard bound could be out of reach)
                         edge = np.sign(coordinate) * half * 0.9
-                        soft(row, np.array([coordinate - edge]), hard_weight)
+                        rows.add_soft(row, np.array([coordinate - edge]), HARD_WEIGHT)
             if c.kind == "planar":
                 rot = robot.rotation(c.frame)
                 z_axis, x_axis = rot[:, 2], rot[:, 0]
                 dz = -pin.skew(z_axis) @ jac[3:]
-                for t in (c.surface.u_axis, c.surface.v_axis):
-                    equality(blocks.on_dq(t @ dz), np.array([t @ z_axis]))
-                if c.yaw is not None:
-                    side = np.cross(n, c.yaw_direction)
+                for t in (axes.u_axis, axes.v_axis):
+                    rows.equality(t @ dz, np.array([t @ z_axis]))
+                if axes.side is not None:
                     dx = -pin.skew(x_axis) @ jac[3:]
-                    equality(blocks.on_dq(side @ dx), np.array([side @ x_axis]))
+                    rows.equality(axes.side @ dx, np.array([axes.side @ x_axis]))
 
         # static equilibrium, linear in (c, f) with the force points where they are now
         com, jcom = robot.com(), robot.com_jacobian()
         w = self.weight
-        force_rows = np.zeros((3, blocks.n))
         moment_rows = np.zeros((3, blocks.n))
-        for k, (_, frame) in enumerate(force_frames):
-            force_rows += blocks.on_f(k, np.eye(3))
-            moment_rows += blocks.on_f(k, pin.skew(robot.position(frame)))
+        for k, (_, frame) in enumerate(setup.force_frames):
+            start = robot.nv + 3 * k
+            moment_rows[:, start:start + 3] += pin.skew(robot.position(frame))
         perp = np.array([[0.0, 1.0, 0.0], [-1.0, 0.0, 0.0], [0.0, 0.0, 0.0]])  # c -> c x e_z
-        moment_rows -= w * blocks.on_dq(perp @ jcom)
-        equality(force_rows / w, -np.array([0.0, 0.0, 1.0]))
-        equality(moment_rows / w, -perp @ com)
+        moment_rows[:, :robot.nv] -= w * (perp @ jcom)
+        rows.equality_expression(setup.force_balance)
+        moment = setup.moment
+        moment.A = moment_rows / w
+        moment.b = -perp @ com
+        rows.equality_expression(moment)
 
-        # force boxes (the paper's box friction model), per force point
-        for k, (c, _) in enumerate(force_frames):
-            n, t1, t2 = c.surface.normal, c.surface.u_axis, c.surface.v_axis
-            qp.add_constraint(_expr(blocks.on_f(k, -n), np.array([c.force_min])) <= 0)
-            qp.add_constraint(_expr(blocks.on_f(k, n), np.array([-c.force_max])) <= 0)
-            for t in (t1, t2):
-                qp.add_constraint(_expr(blocks.on_f(k, t - c.mu * n), np.zeros(1)) <= 0)
-                qp.add_constraint(_expr(blocks.on_f(k, -t - c.mu * n), np.zeros(1)) <= 0)
-
-        # joint limits and step bounds
-        joints = blocks.on_dq(np.hstack([np.zeros((robot.nj, 6)), np.eye(robot.nj)]))
+        # force boxes (the paper's box friction model), joint limits and step bounds
         qj = q[7:]
-        qp.add_constraint(_expr(joints, qj - robot.q_max) <= 0)
-        qp.add_constraint(_expr(-joints, robot.q_min - qj) <= 0)
         step = np.full(robot.nv, s.step_joint * self._scale)
         step[:3] = s.step_base * self._scale
-        eye = blocks.on_dq(np.eye(robot.nv))
-        qp.add_constraint(_expr(eye, -step) <= 0)
-        qp.add_constraint(_expr(-eye, -step) <= 0)
+        bounds = setup.constant_inequalities
+        bounds.b = np.concatenate([setup.force_box_b, qj - robot.q_max, robot.q_min - qj,
+                                   -step, -step])
+        rows.inequality_expression(bounds)
 
         # costs
-        self._costs(problem, q, blocks, soft)
-        soft(blocks.on_dq(np.eye(robot.nv)), np.zeros(robot.nv), s.damping)
-        reg = np.zeros((3 * m, blocks.n))
-        reg[:, robot.nv:] = np.eye(3 * m)
-        soft(reg, np.zeros(3 * m), 1e-10)
+        self._costs(problem, q, blocks, rows.add_soft, rows.add_soft_expression)
+        rows.add_soft_expression(setup.damping, s.damping)
+        rows.add_soft_expression(setup.force_regularization, 1e-10)
+        qp, x = rows.problem(blocks.n)
         qp.solve()
         value = np.asarray(x.value)
         return value[: robot.nv], value[robot.nv:].reshape(m, 3)
 
-    def _costs(self, problem: PoseProblem, q: np.ndarray, blocks: _Blocks, soft) -> None:
+    def _costs(self, problem: PoseProblem, q: np.ndarray, blocks: _Blocks, soft,
+               soft_expression) -> None:
         robot, costs = self.robot, problem.costs
+        setup = self._current_setup(problem)
         # orientation of named frames towards their nominal orientation
         for frame, weight in costs.orientation.items():
             target = self._nominal_rotation(problem, frame)
@@ -238,43 +405,55 @@ class PostureOptimizer:
             error = pin.log3(rot @ target.T)
             soft(blocks.on_dq(robot.jacobian(frame)[3:]), error, weight)
         # joints towards the nominal pose
-        sel = np.hstack([np.zeros((robot.nj, 6)), np.eye(robot.nj)])
-        soft(blocks.on_dq(sel), q[7:] - problem.q_nominal[7:], costs.nominal)
+        nominal = setup.nominal
+        nominal.b = q[7:] - problem.q_nominal[7:]
+        soft_expression(nominal, costs.nominal)
         # external force on named contacts (e.g. the hands)
-        k = 0
-        for c in problem.contacts:
-            weight = costs.contact_force.get(c.name, 0.0)
-            for _ in c.force_frames:
-                if weight > 0:
-                    soft(blocks.on_f(k, np.eye(3)), np.zeros(3), weight)
-                k += 1
+        for expression, weight in setup.contact_force:
+            soft_expression(expression, weight)
         # hinge keep-out costs r(x) = min(x, 0)^2, Gauss-Newton on the active ones
         for hinge in costs.keep_out:
             axis = AXES[hinge.axis]
             p = robot.position(hinge.point)[axis]
-            row = robot.jacobian(hinge.point)[axis]
-            if hinge.min is not None and p < hinge.min:
-                soft(blocks.on_dq(row), np.array([p - hinge.min]), hinge.weight)
-            if hinge.max is not None and p > hinge.max:
-                soft(blocks.on_dq(-row), np.array([hinge.max - p]), hinge.weight)
+            below = hinge.min is not None and p < hinge.min
+            above = hinge.max is not None and p > hinge.max
+            if below or above:  # the Jacobian only for an active hinge
+                row = robot.jacobian(hinge.point)[axis]
+                if below:
+                    soft(blocks.on_dq(row), np.array([p - hinge.min]), hinge.weight)
+                if above:
+                    soft(blocks.on_dq(-row), np.array([hinge.max - p]), hinge.weight)
         # collision: hinge on the signed distance of robot spheres to the environment
         if self.spheres is not None and costs.collision_weight > 0:
-            distance, grad, rows = self._collisions(problem, costs.collision_margin)
+            positions = sphere_positions(robot, self.spheres)
+            distance, grad, rows = self._near(problem, positions, costs.collision_margin)
             if len(rows):
-                positions = sphere_positions(robot, self.spheres)
                 jac = sphere_jacobians(robot, self.spheres, positions, rows)
                 a = np.einsum("ni,niv->nv", grad, jac)
                 soft(blocks.on_dq(a), distance - costs.collision_margin, costs.collision_weight)
+
+    def _near(self, problem: PoseProblem, positions: np.ndarray, margin: float
+              ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Spheres (at `positions`) closer than `margin` to a body they may not touch."""
+        assert self.spheres is not None
+        found = self.env.nearest(positions, self.spheres.radius, self._excluded(problem))
+        rows = np.flatnonzero(found.distance < margin)
+        return found.distance[rows], found.gradient(rows), rows
+
+    def _excluded(self, problem: PoseProblem) -> np.ndarray:
+        """The collision exclusion mask of `problem` (cached while it is being solved)."""
+        assert self.spheres is not None
+        if self._setup is not None and self._setup.problem is problem:
+            assert self._setup.excluded is not None
+            return self._setup.excluded
+        return self.env.exclusion_mask(len(self.spheres.radius),
+                                       exclude_per_point=self._exclusions(problem))
 
     def _collisions(self, problem: PoseProblem, margin: float
                     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Spheres closer than `margin` to a body they are not meant to touch."""
         assert self.spheres is not None
-        positions = sphere_positions(self.robot, self.spheres)
-        result = self.env.query(positions, self.spheres.radius,
-                                exclude_per_point=self._exclusions(problem))
-        rows = np.flatnonzero(result.distance < margin)
-        return result.distance[rows], result.gradient[rows], rows
+        return self._near(problem, sphere_positions(self.robot, self.spheres), margin)
 
     def _exclusions(self, problem: PoseProblem) -> list[set[str]]:
         """Each sphere ignores the bodies its own joint (or a neighbour) is in contact with."""
@@ -295,12 +474,13 @@ class PostureOptimizer:
         if self.spheres is None:
             return float("inf"), None
         positions = sphere_positions(self.robot, self.spheres)
-        result = self.env.query(positions, self.spheres.radius,
-                                exclude_per_point=self._exclusions(problem))
-        if not len(result.distance):
+        found = self.env.nearest(positions, self.spheres.radius, self._excluded(problem))
+        distance = found.distance
+        if not len(distance):
             return float("inf"), None
-        i = int(np.argmin(result.distance))
-        return float(result.distance[i]), f"{self.spheres.link[i]}/{result.body[i]}"
+        i = int(np.argmin(distance))
+        name = self.env.distance_names[int(found.column[i])] if np.isfinite(distance[i]) else None
+        return float(distance[i]), f"{self.spheres.link[i]}/{name}"
 
     def _nominal_rotation(self, problem: PoseProblem, frame: str) -> np.ndarray:
         cache = problem.__dict__.setdefault("_nominal_rotations", {})
@@ -317,6 +497,7 @@ class PostureOptimizer:
         """Iterate QPs from the nominal pose (or q0) until the step vanishes."""
         s = self.settings
         started = time.perf_counter()
+        self._setup = self._setup_for(problem)
         q = (problem.q_nominal if q0 is None else q0).copy()
         q[7:] = np.clip(q[7:], self.robot.q_min, self.robot.q_max)
         forces = np.zeros((sum(len(c.force_frames) for c in problem.contacts), 3))
