@@ -8,6 +8,7 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 import pytest
+from plan_oracle import assert_static_equilibrium, transition_records, urdf_model
 
 from contactplan.plan.planfile import write_plan
 from contactplan.plan.planner import plan_task
@@ -42,45 +43,13 @@ def test_parallel_plan_equals_serial(planned: tuple[dict, dict]) -> None:
 
 def test_every_feasible_pose_is_in_static_equilibrium(planned: tuple[dict, dict]) -> None:
     plan, _ = planned
-    urdf = Path(plan["robot_urdf"])
-    if not urdf.is_absolute():
-        urdf = Path.cwd() / urdf
-    model = pin.buildModelFromUrdf(str(urdf), pin.JointModelFreeFlyer())
-    data = model.createData()
-    names = [model.names[j] for j in range(2, model.njoints)]
-    assert names == plan["joint_names"]
-    effort = model.effortLimit[6:]
+    model, data = urdf_model(plan)
+    records = [c for phase in plan["phases"] for c in phase["candidates"]]
+    records += transition_records(plan)
     checked = 0
-    for phase in plan["phases"]:
-        for cand in phase["candidates"]:
-            if not cand["feasible"]:
-                continue
-            q = np.array(cand["q"])
-            assert np.all(q[7:] >= model.lowerPositionLimit[7:] - 1e-9)
-            assert np.all(q[7:] <= model.upperPositionLimit[7:] + 1e-9)
-            pin.computeJointJacobians(model, data, q)
-            pin.updateFramePlacements(model, data)
-            gravity = pin.computeGeneralizedGravity(model, data, q)
-            jtf = np.zeros(model.nv)
-            for contact in cand["contacts"]:
-                fid = model.getFrameId(contact["frame"])
-                position = data.oMf[fid].translation
-                assert np.linalg.norm(position - contact["target"]) < 1e-3
-                f = np.array(contact["force"])
-                n = np.array(contact["normal"])
-                t1, t2 = (np.array(t) for t in contact["tangents"])
-                fn = f @ n
-                assert contact["force_min"] - 1e-6 <= fn <= contact["force_max"] + 1e-6
-                assert abs(f @ t1) <= contact["mu"] * fn + 1e-6
-                assert abs(f @ t2) <= contact["mu"] * fn + 1e-6
-                jac = pin.getFrameJacobian(model, data, fid, pin.LOCAL_WORLD_ALIGNED)[:3]
-                jtf += jac.T @ f
-            residual = gravity - jtf
-            assert np.max(np.abs(residual[:6])) < 1.0, residual[:6]
-            tau = residual[6:]
-            assert np.all(np.abs(tau) <= effort + 1e-6)
-            reported = np.array([cand["torques"][n] for n in plan["joint_names"]])
-            assert np.allclose(reported, tau, atol=1e-3)
+    for record in records:
+        if record["feasible"]:
+            assert_static_equilibrium(model, data, record, plan["joint_names"])
             checked += 1
     assert checked >= 3
 
@@ -94,8 +63,8 @@ def test_sequence_visits_one_feasible_pose_per_phase(planned: tuple[dict, dict])
 
 
 def test_kept_feet_do_not_slide_along_the_sequence(planned: tuple[dict, dict]) -> None:
-    """Oracle: pinocchio FK of the chosen poses; a foot in both phases of a transition that
-    does not swing it stays within the task's kept-contact tolerance."""
+    """Oracle: pinocchio FK of the chosen poses; every sole corner of a foot in both phases of
+    a transition that does not swing it stays within the task's kept-contact tolerance."""
     plan, _ = planned
     loaded = load_task(TASK)
     urdf = Path(plan["robot_urdf"])
@@ -104,13 +73,16 @@ def test_kept_feet_do_not_slide_along_the_sequence(planned: tuple[dict, dict]) -
     model = pin.buildModelFromUrdf(str(urdf), pin.JointModelFreeFlyer())
     data = model.createData()
     by_id = {c["id"]: c for phase in plan["phases"] for c in phase["candidates"]}
-    soles = {name: foot.sole for name, foot in loaded.robot.feet.items()}
     tolerance = loaded.task.connectivity.kept_contact_tolerance
-    swung = {t.from_: {getattr(m, "swing", None) for m in t.motions} for t in loaded.task.transitions}
+    swung = {t.from_: {getattr(m, "swing", None) for m in t.motions}
+             for t in loaded.task.transitions}
 
-    def sole_position(node: str, foot: str) -> np.ndarray:
-        pin.framesForwardKinematics(model, data, np.array(by_id[node]["q"]))
-        return data.oMf[model.getFrameId(soles[foot])].translation.copy()
+    def corners(node: str, foot: str) -> np.ndarray:
+        record = by_id[node]
+        pin.framesForwardKinematics(model, data, np.array(record["q"]))
+        frames = [c["frame"] for c in record["contacts"] if c["contact"] == foot]
+        assert len(frames) >= 3
+        return np.array([data.oMf[model.getFrameId(f)].translation for f in frames])
 
     kept_checked = 0
     phases = loaded.task.phases
@@ -119,6 +91,7 @@ def test_kept_feet_do_not_slide_along_the_sequence(planned: tuple[dict, dict]) -
         feet_b = {c.point for c in phases[k + 1].contacts if c.kind == "planar"}
         for foot in (feet_a & feet_b) - swung.get(phases[k].name, set()):
             a, b = plan["sequence"][k], plan["sequence"][k + 1]
-            assert np.linalg.norm(sole_position(a, foot) - sole_position(b, foot)) <= tolerance
+            moved = np.linalg.norm(corners(a, foot) - corners(b, foot), axis=1)
+            assert moved.max() <= tolerance + 1e-3  # corners sit on their targets within 1 mm
             kept_checked += 1
     assert kept_checked >= 1

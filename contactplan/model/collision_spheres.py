@@ -7,7 +7,7 @@ its distance to an environment primitive is smooth, which a Gauss-Newton cost ne
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 import pinocchio as pin
@@ -23,17 +23,36 @@ class SphereSet:
     center: np.ndarray  # (N, 3) in the parent joint frame
     radius: np.ndarray  # (N,)
     link: list[str]  # URDF link (geometry owner) of each sphere
+    joints: list[int] = field(init=False, repr=False)  # the distinct joints carrying spheres
+    joint_group: np.ndarray = field(init=False, repr=False)  # (N,) index into `joints`
+
+    def __post_init__(self) -> None:
+        distinct, inverse = np.unique(np.asarray(self.joint, dtype=int), return_inverse=True)
+        self.joints = [int(j) for j in distinct]
+        self.joint_group = inverse.reshape(-1)
+
+
+MAX_BOX_SPHERE_RADIUS = 0.08  # m: bounds what a box's edges stick out of its spheres
 
 
 def _cover_box(half: np.ndarray) -> tuple[np.ndarray, float]:
-    """Centres and radius of spheres covering the inner part of a box (radius = half min)."""
-    radius = float(min(half))
+    """Centres and radius of spheres covering a box from the inside.
+
+    Spheres of radius r inset by r from the faces leave an edge uncovered by r (sqrt(2) - 1)
+    and a corner by r (sqrt(3) - 1): with r = half the smallest side, a 0.4 m wide torso box
+    would hide 8 cm of its top edges from the collision cost (enough to plan a torso into a
+    roof tube). So r is capped, and only the spheres touching the box's surface are kept (the
+    inner ones can never be the nearest to an obstacle outside).
+    """
+    radius = float(min(min(half), MAX_BOX_SPHERE_RADIUS))
     axes = []
     for h in half:
         count = max(1, int(np.ceil((h - radius) * 2 / radius)) + 1) if h > radius else 1
         axes.append(np.linspace(-(h - radius), h - radius, count) if count > 1 else [0.0])
     grid = np.array(np.meshgrid(*axes, indexing="ij")).reshape(3, -1).T
-    return grid, radius
+    inset = np.asarray(half, dtype=float) - radius
+    on_shell = np.any(np.abs(np.abs(grid) - inset) < 1e-9, axis=1)
+    return grid[on_shell], radius
 
 
 def _cover_segment(half_length: float, radius: float) -> np.ndarray:
@@ -73,7 +92,28 @@ def robot_spheres(robot: RobotModel) -> SphereSet:
 
 
 def sphere_positions(robot: RobotModel, spheres: SphereSet) -> np.ndarray:
-    """World centres of the spheres at the robot's last `update`."""
+    """World centres of the spheres at the robot's last `update`.
+
+    One batched matrix-vector product over all spheres. The rotations are stacked
+    column-major, as pinocchio hands them out one by one, so numpy makes the same BLAS call
+    per sphere as ``rotation @ centre`` did and the centres are bit-for-bit the same
+    (`sphere_positions_reference` is that per-sphere loop, kept for the tests).
+    """
+    joints, inverse = spheres.joints, spheres.joint_group
+    oMi = robot.data.oMi
+    rotations = np.empty((len(joints), 3, 3)).transpose(0, 2, 1)  # column-major 3 x 3 blocks
+    translations = np.empty((len(joints), 3))
+    for g, j in enumerate(joints):
+        placement = oMi[j]
+        rotations[g] = placement.rotation
+        translations[g] = placement.translation
+    per_sphere = np.empty((len(inverse), 3, 3)).transpose(0, 2, 1)
+    per_sphere[...] = rotations[inverse]
+    return np.matmul(per_sphere, spheres.center[:, :, None])[:, :, 0] + translations[inverse]
+
+
+def sphere_positions_reference(robot: RobotModel, spheres: SphereSet) -> np.ndarray:
+    """The per-sphere loop that `sphere_positions` replaces (slow; the tests' oracle)."""
     out = np.empty((len(spheres.radius), 3))
     for k, (j, c) in enumerate(zip(spheres.joint, spheres.center, strict=True)):
         m = robot.data.oMi[int(j)]
@@ -83,7 +123,31 @@ def sphere_positions(robot: RobotModel, spheres: SphereSet) -> np.ndarray:
 
 def sphere_jacobians(robot: RobotModel, spheres: SphereSet, positions: np.ndarray,
                      rows: np.ndarray | None = None) -> np.ndarray:
-    """(N, 3, nv) translation Jacobians of the sphere centres (only `rows` if given)."""
+    """(N, 3, nv) translation Jacobians of the sphere centres (only `rows` if given).
+
+    J = J_lin - [r]x J_ang per sphere (r from its joint origin), with one joint Jacobian per
+    distinct joint and one batched product; the same BLAS product per sphere as the loop in
+    `sphere_jacobians_reference`, so the same numbers.
+    """
+    index = np.arange(len(spheres.radius)) if rows is None else np.asarray(rows, dtype=np.intp)
+    if not len(index):
+        return np.empty((0, 3, robot.nv))
+    joints, group = np.unique(spheres.joint[index], return_inverse=True)
+    jacobians = np.array([pin.getJointJacobian(robot.model, robot.data, int(j), LWA)
+                          for j in joints])
+    origins = np.array([robot.data.oMi[int(j)].translation for j in joints])
+    r = positions[index] - origins[group]
+    skew = np.zeros((len(index), 3, 3))  # pin.skew, entry by entry
+    skew[:, 0, 1], skew[:, 0, 2] = -r[:, 2], r[:, 1]
+    skew[:, 1, 0], skew[:, 1, 2] = r[:, 2], -r[:, 0]
+    skew[:, 2, 0], skew[:, 2, 1] = -r[:, 1], r[:, 0]
+    per_sphere = jacobians[group]
+    return per_sphere[:, :3] - np.matmul(skew, per_sphere[:, 3:])
+
+
+def sphere_jacobians_reference(robot: RobotModel, spheres: SphereSet, positions: np.ndarray,
+                               rows: np.ndarray | None = None) -> np.ndarray:
+    """The per-sphere loop that `sphere_jacobians` replaces (the tests' oracle)."""
     index = np.arange(len(spheres.radius)) if rows is None else rows
     out = np.empty((len(index), 3, robot.nv))
     cache: dict[int, np.ndarray] = {}

@@ -10,6 +10,8 @@ connected in the graph.
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 from numpy.typing import NDArray
 
@@ -44,9 +46,17 @@ def kept_contacts(task: TaskSpec, k: int) -> list[str]:
             if c.kind == "planar" and c.point in after and c.point not in moved]
 
 
+def kept_corners(record: dict[str, Any], kept: list[str]) -> NDArray[np.float64]:
+    """(P, 3) sole corner locations of the kept feet in a candidate record (plan.json
+    contacts): the corners see a yaw about any point of the sole, which the sole frame alone
+    would miss."""
+    points = [c["target"] for c in record["contacts"] if c["contact"] in kept]
+    return np.asarray(points, dtype=float).reshape(len(points), 3)
+
+
 def disconnect_slides(cost: NDArray[np.float64], points_a: NDArray[np.float64],
                       points_b: NDArray[np.float64], tolerance: float) -> NDArray[np.float64]:
-    """Set cost[i, j] = +inf where any kept point moves more than `tolerance` from pose i
+    """Set cost[i, j] = +inf where any kept corner moves more than `tolerance` from pose i
     (points_a[i], shape (P, 3)) to pose j (points_b[j]); P = 0 leaves the costs as they are."""
     if points_a.shape[1] == 0:
         return cost

@@ -1,8 +1,8 @@
 """Offline planning of a whole task: candidates in parallel, then the best pose sequence.
 
-Candidates are independent, so they are solved over a local process pool; each worker
-builds its own robot model once. Results are gathered in candidate order, so a parallel
-plan is identical to a serial one.
+Candidates are independent, so they are solved over a local process pool of forked
+workers that inherit the parent's robot model and optimizer. Results are gathered in
+candidate order, so a parallel plan is identical to a serial one.
 """
 
 from __future__ import annotations
@@ -19,25 +19,24 @@ from typing import Any
 import numpy as np
 
 from contactplan import __version__
-from contactplan.model.environment import Environment
-from contactplan.model.robot import RobotModel
 from contactplan.plan.candidates import (
     CandidateDescriptor,
     nominal_configurations,
     phase_candidates,
 )
-from contactplan.plan.evaluate import Context, evaluate, evaluate_in_worker, init_worker
+from contactplan.plan.evaluate import Context, adopt_context, evaluate, evaluate_in_worker
 from contactplan.plan.graph import (
     InfeasibleSequenceError,
     NodeData,
     best_sequence,
-    build_pose_graph,
     connectivity_costs,
+    pose_layers,
 )
 from contactplan.plan.graph import value_iteration as run_value_iteration
-from contactplan.plan.kept import disconnect_slides, kept_contacts
+from contactplan.plan.kept import disconnect_slides, kept_contacts, kept_corners
 from contactplan.plan.planfile import PLAN_FORMAT, display_path
-from contactplan.plan.transitions import moving_points, support_pose
+from contactplan.plan.transitions import moving_points, support_in_worker, support_pose
+from contactplan.plan.via import via_pose
 from contactplan.spec.project import LoadedTask
 
 Progress = Callable[[int, int], None]
@@ -75,22 +74,23 @@ class InfeasiblePlanError(Exception):
 
 
 def _solve_all(loaded: LoadedTask, descriptors: list[CandidateDescriptor], workers: int,
-               progress: Progress | None) -> list[dict[str, Any]]:
+               progress: Progress | None, ctx: Context | None = None) -> list[dict[str, Any]]:
     total = len(descriptors)
     results: list[dict[str, Any]] = []
+    ctx = ctx or Context.from_task(loaded)
     if workers <= 1 or total <= 1:
-        ctx = Context.from_task(loaded)
         for i, d in enumerate(descriptors):
             results.append(evaluate(ctx, d))
             if progress:
                 progress(i + 1, total)
         return results
-    # fork: workers inherit the imported modules; each still builds its own models
+    # fork: workers inherit the imported modules and the parent's models (adopt_context).
+    # One candidate per task: candidates take from 1 to 100 QP iterations, so larger chunks
+    # leave one worker with a long tail; a task costs well under a millisecond of IPC.
     context = multiprocessing.get_context("fork")
-    chunk = max(1, total // (workers * 8))
-    with ProcessPoolExecutor(workers, mp_context=context, initializer=init_worker,
-                             initargs=(str(loaded.task_path),)) as pool:
-        for i, record in enumerate(pool.map(evaluate_in_worker, descriptors, chunksize=chunk)):
+    with ProcessPoolExecutor(workers, mp_context=context, initializer=adopt_context,
+                             initargs=(ctx,)) as pool:
+        for i, record in enumerate(pool.map(evaluate_in_worker, descriptors, chunksize=1)):
             results.append(record)
             if progress:
                 progress(i + 1, total)
@@ -120,12 +120,11 @@ def plan_task(loaded: LoadedTask, workers: int | None = None,
     """
     started = time.perf_counter()
     workers = workers or os.cpu_count() or 1
-    robot = RobotModel(loaded.urdf_path, loaded.robot)
-    env = Environment.from_spec(loaded.environment)
-    nominals = nominal_configurations(loaded, robot)
+    ctx = Context.from_task(loaded)  # one set of models: candidates, workers, support poses
+    nominals = nominal_configurations(loaded, ctx.robot)
     descriptors = [d for p in range(len(loaded.task.phases))
-                   for d in phase_candidates(loaded, env, p, nominals[p])]
-    records = _solve_all(loaded, descriptors, workers, progress)
+                   for d in phase_candidates(loaded, ctx.env, p, nominals[p])]
+    records = _solve_all(loaded, descriptors, workers, progress, ctx)
     by_phase: list[list[dict[str, Any]]] = [[] for _ in loaded.task.phases]
     for d, record in zip(descriptors, records, strict=True):
         by_phase[d.phase].append(record)
@@ -145,9 +144,9 @@ def plan_task(loaded: LoadedTask, workers: int | None = None,
         "format": PLAN_FORMAT,
         "task": loaded.task.name,
         "robot_urdf": display_path(loaded.urdf_path),
-        "joint_names": robot.joint_names,
+        "joint_names": ctx.robot.joint_names,
         "gravity": [0.0, 0.0, -9.81],
-        "robot_mass": robot.mass,
+        "robot_mass": ctx.robot.mass,
         "phases": [{"name": phase.name, "candidates": records_of_phase}
                    for phase, records_of_phase in zip(loaded.task.phases, by_phase, strict=True)],
         "sequence": [],
@@ -157,12 +156,18 @@ def plan_task(loaded: LoadedTask, workers: int | None = None,
     if any(r.feasible == 0 for r in reports):
         document["planning_time"] = time.perf_counter() - started
         raise InfeasiblePlanError(reports, document)
+    supports = candidate_support_poses(loaded, descriptors, by_phase, ctx, workers)
+    unsupported = _unsupported_phases(loaded, by_phase, supports)
+    if unsupported:
+        document["planning_time"] = time.perf_counter() - started
+        raise InfeasiblePlanError(reports, document, unsupported)
     try:
         sequence, total, sweeps = best_pose_sequence(loaded, by_phase)
     except InfeasibleSequenceError:
         document["planning_time"] = time.perf_counter() - started
         raise InfeasiblePlanError(reports, document, disconnection(loaded, by_phase)) from None
-    document["transitions"] = support_poses(loaded, descriptors, by_phase, sequence)
+    document["transitions"] = support_poses(loaded, descriptors, by_phase, sequence, ctx,
+                                            supports)
     document["sequence"] = sequence
     document["total_cost"] = total
     document["value_iteration_sweeps"] = sweeps
@@ -170,14 +175,59 @@ def plan_task(loaded: LoadedTask, workers: int | None = None,
     return document, reports
 
 
+def candidate_support_poses(loaded: LoadedTask, descriptors: list[CandidateDescriptor],
+                            by_phase: list[list[dict[str, Any]]], ctx: Context,
+                            workers: int = 1) -> dict[str, dict[str, Any]]:
+    """The support pose of every feasible candidate whose phase's transition lifts contacts.
+
+    A pose the robot cannot leave is no use in the sequence: a candidate whose support pose
+    is infeasible gets `support_feasible: false` and stays out of the pose graph. They are
+    independent, so they are solved over the same kind of process pool as the candidates.
+    """
+    transitions = {t.from_: t for t in loaded.task.transitions}
+    by_id = {f"{loaded.task.phases[d.phase].name}/{d.index}": d for d in descriptors}
+    jobs: list[tuple[dict[str, Any], tuple[CandidateDescriptor, list[float], list[str]]]] = []
+    for phase, records in zip(loaded.task.phases[:-1], by_phase, strict=False):
+        transition = transitions.get(phase.name)
+        moving = moving_points(transition) if transition else []
+        if moving:
+            jobs += [(r, (by_id[r["id"]], r["q"], moving)) for r in records if r["feasible"]]
+    if workers <= 1 or len(jobs) <= 1:
+        solved = [support_pose(ctx, *job) for _, job in jobs]
+    else:
+        context = multiprocessing.get_context("fork")
+        with ProcessPoolExecutor(workers, mp_context=context, initializer=adopt_context,
+                                 initargs=(ctx,)) as pool:
+            solved = list(pool.map(support_in_worker, [job for _, job in jobs], chunksize=1))
+    out: dict[str, dict[str, Any]] = {}
+    for (record, _), support in zip(jobs, solved, strict=True):
+        out[record["id"]] = support
+        record["support_feasible"] = support["feasible"]
+    return out
+
+
+def _unsupported_phases(loaded: LoadedTask, by_phase: list[list[dict[str, Any]]],
+                        supports: dict[str, dict[str, Any]]) -> str | None:
+    """Why a phase with feasible poses has none the robot can leave, or None."""
+    problems = []
+    for phase, records in zip(loaded.task.phases, by_phase, strict=True):
+        feasible = [r for r in records if r["feasible"]]
+        if feasible and not any(r.get("support_feasible", True) for r in feasible):
+            reasons = Counter(_reason(v) for r in feasible for v in supports[r["id"]]["violations"])
+            ranked = ", ".join(f"{k} {v}" for k, v in reasons.most_common())
+            problems.append(f"phase '{phase.name}': none of its {len(feasible)} feasible poses "
+                            f"has a feasible support pose for the next transition ({ranked})")
+    return "; ".join(problems) or None
+
+
 def support_poses(loaded: LoadedTask, descriptors: list[CandidateDescriptor],
-                  by_phase: list[list[dict[str, Any]]], sequence: list[str]
-                  ) -> list[dict[str, Any]]:
+                  by_phase: list[list[dict[str, Any]]], sequence: list[str],
+                  ctx: Context | None = None,
+                  supports: dict[str, dict[str, Any]] | None = None) -> list[dict[str, Any]]:
     """For each transition that lifts contacts, the pose balanced without them."""
     transitions = {t.from_: t for t in loaded.task.transitions}
     by_id = {f"{loaded.task.phases[d.phase].name}/{d.index}": d for d in descriptors}
     records = {r["id"]: r for layer in by_phase for r in layer}
-    ctx: Context | None = None
     out = []
     for k, node in enumerate(sequence[:-1]):
         phase = loaded.task.phases[k]
@@ -185,25 +235,48 @@ def support_poses(loaded: LoadedTask, descriptors: list[CandidateDescriptor],
         moving = moving_points(transition) if transition else []
         entry: dict[str, Any] = {"from": phase.name, "to": loaded.task.phases[k + 1].name,
                                  "support_pose": None}
+        ctx = ctx or Context.from_task(loaded)
         if moving:
-            ctx = ctx or Context.from_task(loaded)
-            entry["support_pose"] = support_pose(ctx, by_id[node], records[node]["q"], moving)
+            entry["support_pose"] = (supports or {}).get(node) or support_pose(
+                ctx, by_id[node], records[node]["q"], moving)
+        entry["via_poses"] = via_poses(loaded, ctx, by_id[node], by_id[sequence[k + 1]],
+                                       records[node]["q"], records[sequence[k + 1]]["q"],
+                                       entry["support_pose"])
         out.append(entry)
     return out
+
+
+def via_poses(loaded: LoadedTask, ctx: Context, here: CandidateDescriptor,
+              there: CandidateDescriptor, q_here: list[float], q_there: list[float],
+              support: dict[str, Any] | None) -> list[dict[str, Any]]:
+    """The body moves of one transition, each checked for collisions along its blend, with a
+    via pose where the blend collides (see plan/via.py)."""
+    names_here = [c.point for c in loaded.task.phases[here.phase].contacts]
+    names_there = {c.point for c in loaded.task.phases[there.phase].contacts}
+    a, b = np.asarray(q_here), np.asarray(q_there)
+    if support is not None and support["feasible"]:
+        held = [n for n in names_here if n not in support["without"]]
+        s = np.asarray(support["q"])
+        return [via_pose(ctx, here, here, a, s, held, "a>support"),
+                via_pose(ctx, there, here, s, b, [n for n in held if n in names_there],
+                         "support>b")]
+    return [via_pose(ctx, there, here, a, b, [n for n in names_here if n in names_there],
+                     "a>b")]
 
 
 def disconnection(loaded: LoadedTask, by_phase: list[list[dict[str, Any]]]) -> str:
     """Why no sequence crosses every phase: the first transition whose kept contacts slide
     between every pair of feasible poses (with the smallest slide found)."""
     tolerance = loaded.task.connectivity.kept_contact_tolerance or 0.0
+    usable = [[r for r in records if r["feasible"] and r.get("support_feasible", True)]
+              for records in by_phase]
     for k in range(len(by_phase) - 1):
-        a = [r for r in by_phase[k] if r["feasible"]]
-        b = [r for r in by_phase[k + 1] if r["feasible"]]
+        a, b = usable[k], usable[k + 1]
         kept = kept_contacts(loaded.task, k)
         if not kept or not a or not b:
             continue
-        ka = np.array([[r["points"][n] for n in kept] for r in a])
-        kb = np.array([[r["points"][n] for n in kept] for r in b])
+        ka = np.array([kept_corners(r, kept) for r in a])
+        kb = np.array([kept_corners(r, kept) for r in b])
         slide = np.linalg.norm(ka[:, None] - kb[None], axis=-1).max(axis=-1)
         if slide.min() > tolerance:
             names = ", ".join(kept)
@@ -212,13 +285,19 @@ def disconnection(loaded: LoadedTask, by_phase: list[list[dict[str, Any]]]) -> s
                     f"kept contact ({names}) by more than {tolerance} m (smallest: "
                     f"{slide.min():.3f} m); sample those contacts at the same locations in both "
                     "phases, or raise connectivity.kept_contact_tolerance")
-    return "no sequence of connected poses crosses every phase"
+    counts = ", ".join(f"{phase.name} {len(layer)}"
+                       for phase, layer in zip(loaded.task.phases, usable, strict=True))
+    return ("no sequence of connected poses crosses every phase: the kept feet connect some "
+            "pairs of every transition, but no chain of them (usable poses per phase, feasible "
+            f"and with a feasible support pose: {counts}); sample more locations "
+            "(`samples`) so that one location works in every phase")
 
 
 def best_pose_sequence(loaded: LoadedTask, by_phase: list[list[dict[str, Any]]]
                        ) -> tuple[list[str], float, int]:
     """Value iteration over the layered pose graph of the feasible candidates."""
-    layers = [[r for r in records if r["feasible"]] for records in by_phase]
+    layers = [[r for r in records if r["feasible"] and r.get("support_feasible", True)]
+              for records in by_phase]
     w1 = loaded.task.connectivity.contact_weight
     w2 = loaded.task.connectivity.joint_weight
     matrices = []
@@ -233,12 +312,13 @@ def best_pose_sequence(loaded: LoadedTask, by_phase: list[list[dict[str, Any]]]
         tolerance = loaded.task.connectivity.kept_contact_tolerance
         if tolerance is not None:
             kept = kept_contacts(loaded.task, k)
-            ka = np.array([[r["points"][n] for n in kept] for r in a]).reshape(len(a), len(kept), 3)
-            kb = np.array([[r["points"][n] for n in kept] for r in b]).reshape(len(b), len(kept), 3)
+            ka = np.array([kept_corners(r, kept) for r in a]).reshape(len(a), -1, 3)
+            kb = np.array([kept_corners(r, kept) for r in b]).reshape(len(b), -1, 3)
             cost = disconnect_slides(cost, ka, kb, tolerance)
         matrices.append(cost)
-    graph = build_pose_graph([[NodeData(r["id"], r["pose_cost"]) for r in layer]
-                              for layer in layers], matrices)
-    _, _, sweeps = run_value_iteration(graph)
-    sequence, total = best_sequence(graph)
+    # the cost arrays alone: a networkx graph of the same (pose_graph) is only for inspection
+    costs = pose_layers([[NodeData(r["id"], r["pose_cost"]) for r in layer]
+                         for layer in layers], matrices)
+    _, _, sweeps = run_value_iteration(costs)
+    sequence, total = best_sequence(costs)
     return [str(s) for s in sequence], float(total), int(sweeps)

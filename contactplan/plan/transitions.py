@@ -14,6 +14,7 @@ from typing import Any
 
 import numpy as np
 
+from contactplan.plan import evaluate as _evaluate
 from contactplan.plan.candidates import CandidateDescriptor
 from contactplan.plan.evaluate import Context, build_problem, judge
 from contactplan.plan.posture import pose_cost_terms
@@ -33,26 +34,79 @@ def moving_points(transition: Any) -> list[str]:
     return names
 
 
+def pinned_contacts(ctx: Context, contacts: list[Any], q_of: list[np.ndarray]) -> list[Any]:
+    """The contacts fixed where the poses `q_of` put them (their mean location and yaw): free
+    contacts get a location, so the pose reached is the one these poses imply."""
+    pinned = []
+    for c in contacts:
+        if c.position is None:
+            anchors = []
+            for q in q_of:
+                ctx.robot.update(np.asarray(q))
+                anchors.append(ctx.robot.position(c.anchor))
+            anchor = np.mean(anchors, axis=0)
+            normal = c.surface.normal
+            c = dataclasses.replace(
+                c, position=anchor - normal * float(normal @ (anchor - c.surface.origin)))
+        if c.kind == "planar" and c.yaw is None:
+            yaws = []
+            for q in q_of:
+                ctx.robot.update(np.asarray(q))
+                x_axis = ctx.robot.rotation(c.frame)[:, 0]
+                yaws.append(np.arctan2(x_axis @ c.surface.v_axis, x_axis @ c.surface.u_axis))
+            yaw = float(np.arctan2(np.mean(np.sin(yaws)), np.mean(np.cos(yaws))))
+            c = dataclasses.replace(c, yaw=yaw)
+        pinned.append(c)
+    return pinned
+
+
+def pose_record(ctx: Context, problem: Any, q: np.ndarray, verdict: dict[str, Any],
+                extra: dict[str, Any]) -> dict[str, Any]:
+    """A solved pose as a plan.json record (the fields of a candidate that matter here)."""
+    solution = verdict["solution"]
+    terms = pose_cost_terms(ctx.optimizer, problem, q, solution.forces)
+    robot = ctx.robot
+    robot.update(q)
+    records = []
+    k = 0
+    for c in problem.contacts:
+        for frame in c.force_frames:
+            normal = c.surface.normal
+            position = robot.position(frame)
+            target = c.position if (c.kind == "point" and c.position is not None) else (
+                position - normal * float(normal @ (position - c.surface.origin)))
+            records.append({
+                "contact": c.name, "frame": frame, "surface": c.surface.name,
+                "target": target.tolist(), "normal": normal.tolist(),
+                "tangents": [c.surface.u_axis.tolist(), c.surface.v_axis.tolist()],
+                "mu": c.mu, "force_min": c.force_min, "force_max": c.force_max,
+                "force": solution.forces[k].tolist(),
+            })
+            k += 1
+    return {
+        "id": problem.candidate_id,
+        "q": q.tolist(),
+        "pose_cost": float(sum(terms.values())),
+        "feasible": not verdict["violations"],
+        "contacts": records,
+        "torques": dict(zip(robot.joint_names, map(float, solution.torques), strict=True)),
+        "torque_ratio": float(solution.ratio),
+        "violations": verdict["violations"],
+        **extra,
+        "contact_error": float(max(verdict["errors"], default=0.0)),
+        "equilibrium_residual": float(solution.residual),
+        "penetration": float(verdict["penetration"]),
+    }
+
+
 def support_pose(ctx: Context, descriptor: CandidateDescriptor, q_start: list[float],
                  moving: list[str]) -> dict[str, Any]:
     """The pose balanced on the phase's contacts minus `moving`, as a plan record."""
     problem = build_problem(ctx, descriptor, {})
     # every contact stays exactly where the chosen pose put it (free ones included): the
     # support pose must be reachable without sliding anything
-    ctx.robot.update(np.asarray(q_start))
-    pinned = []
-    for c in problem.contacts:
-        if c.position is None:
-            anchor = ctx.robot.position(c.anchor)
-            normal = c.surface.normal
-            c = dataclasses.replace(
-                c, position=anchor - normal * float(normal @ (anchor - c.surface.origin)))
-        if c.kind == "planar" and c.yaw is None:
-            x_axis = ctx.robot.rotation(c.frame)[:, 0]
-            c = dataclasses.replace(c, yaw=float(np.arctan2(x_axis @ c.surface.v_axis,
-                                                            x_axis @ c.surface.u_axis)))
-        pinned.append(c)
-    problem = dataclasses.replace(problem, contacts=pinned)
+    problem = dataclasses.replace(problem, contacts=pinned_contacts(ctx, problem.contacts,
+                                                                    [np.asarray(q_start)]))
     remaining = [c for c in problem.contacts if c.name not in moving]
     points = sum(len(c.force_frames) for c in remaining)
     weight = ctx.robot.mass * 9.81
@@ -74,37 +128,13 @@ def support_pose(ctx: Context, descriptor: CandidateDescriptor, q_start: list[fl
             problem, contacts=[dataclasses.replace(c, force_min=0.0) for c in remaining])
         result = ctx.optimizer.solve(problem, q0=result.q)
         verdict = judge(ctx, problem, result.q)
-    solution = verdict["solution"]
-    terms = pose_cost_terms(ctx.optimizer, problem, result.q, solution.forces)
-    robot = ctx.robot
-    robot.update(result.q)
-    records = []
-    k = 0
-    for c in problem.contacts:
-        for frame in c.force_frames:
-            normal = c.surface.normal
-            position = robot.position(frame)
-            target = c.position if (c.kind == "point" and c.position is not None) else (
-                position - normal * float(normal @ (position - c.surface.origin)))
-            records.append({
-                "contact": c.name, "frame": frame, "surface": c.surface.name,
-                "target": target.tolist(), "normal": normal.tolist(),
-                "tangents": [c.surface.u_axis.tolist(), c.surface.v_axis.tolist()],
-                "mu": c.mu, "force_min": c.force_min, "force_max": c.force_max,
-                "force": solution.forces[k].tolist(),
-            })
-            k += 1
-    return {
-        "id": problem.candidate_id,
-        "q": result.q.tolist(),
-        "pose_cost": float(sum(terms.values())),
-        "feasible": not verdict["violations"],
-        "contacts": records,
-        "torques": dict(zip(robot.joint_names, map(float, solution.torques), strict=True)),
-        "torque_ratio": float(solution.ratio),
-        "violations": verdict["violations"],
-        "without": moving,
-        "contact_error": float(max(verdict["errors"], default=0.0)),
-        "equilibrium_residual": float(solution.residual),
-        "penetration": float(verdict["penetration"]),
-    }
+    return pose_record(ctx, problem, result.q, verdict, {"without": moving})
+
+
+def support_in_worker(job: tuple[CandidateDescriptor, list[float], list[str]]
+                      ) -> dict[str, Any]:
+    """Process-pool entry: one candidate's support pose, with the worker's models."""
+    ctx = _evaluate._CONTEXT
+    assert ctx is not None, "the pool initializer did not set the models"
+    descriptor, q_start, moving = job
+    return support_pose(ctx, descriptor, q_start, moving)

@@ -1,0 +1,124 @@
+"""Via poses: a collision-free, balanced waypoint for a body move whose straight blend collides.
+
+Between two planned poses the controller blends the joints (and the pelvis) straight from
+one to the other. Each end is collision-free, the way between need not be: an arm swept
+through a panel, a thigh dragged across a seat edge. For every body move of a
+transition the planner checks the blend with the collision spheres; where it comes closer
+to an obstacle than the phase's collision margin allows, it solves one more pose half way,
+with the contacts both ends share pinned half way between where the two ends put them,
+starting from (and drawn to) the blended pose, in static equilibrium like every planned pose.
+The controller then moves through it.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any
+
+import numpy as np
+import pinocchio as pin
+
+from contactplan.plan.candidates import CandidateDescriptor
+from contactplan.plan.evaluate import Context, build_problem, judge
+from contactplan.plan.transitions import pinned_contacts, pose_record
+
+BLEND_SAMPLES = (0.25, 0.5, 0.75)  # where along a move its straight blend is checked
+REFINE_DEPTH = 2  # a half that still collides gets its own via pose (up to 3 per move)
+MIN_GAIN = 0.005  # m a via pose must add to the clearance to be worth stopping at
+
+
+def blend(qa: np.ndarray, qb: np.ndarray, s: float) -> np.ndarray:
+    """The configuration a share s of the way from qa to qb, as the controller blends it:
+    base position and joints linearly, base orientation by slerp."""
+    q = (1.0 - s) * qa + s * qb
+    quat_a = pin.Quaternion(qa[6], *qa[3:6])
+    quat_b = pin.Quaternion(qb[6], *qb[3:6])
+    quat = quat_a.slerp(s, quat_b)
+    q[3:7] = [quat.x, quat.y, quat.z, quat.w]
+    return q
+
+
+def blend_clearance(ctx: Context, problem: Any, qa: np.ndarray, qb: np.ndarray
+                    ) -> tuple[float, str | None]:
+    """Smallest sphere-model distance to an obstacle along the straight blend (sampled)."""
+    worst, pair = float("inf"), None
+    for s in BLEND_SAMPLES:
+        ctx.robot.update(blend(qa, qb, s))
+        distance, where = ctx.optimizer.worst_penetration(problem)
+        if distance < worst:
+            worst, pair = distance, where
+    return worst, pair
+
+
+def via_pose(ctx: Context, keep: CandidateDescriptor, other: CandidateDescriptor,
+             qa: np.ndarray, qb: np.ndarray, shared: list[str], label: str) -> dict[str, Any]:
+    """Check the move qa -> qb; when its blend collides, solve a via pose half way.
+
+    `keep`: a candidate of the phase whose contacts named in `shared` (the ones both ends
+    hold) the via pose keeps; `other`: the candidate of the other end, whose contacts are not
+    collisions either (a contact being made or left touches its surface near that end).
+    Returns a record with the blend's clearance and, when one was needed, the via pose (a plan
+    record, possibly infeasible with its reasons).
+    """
+    problem = build_problem(ctx, keep, {})
+    touching = problem.contacts + build_problem(ctx, other, {}).contacts
+    contacts = [c for c in problem.contacts if c.name in shared]
+    problem = dataclasses.replace(problem, contacts=pinned_contacts(ctx, contacts, [qa, qb]),
+                                  candidate_id=f"{problem.candidate_id}/{label}")
+    # sub-moves pin the contacts again between their own ends: start from the free ones
+    problem = dataclasses.replace(problem, contacts=contacts)
+    clearance_problem = dataclasses.replace(problem, contacts=touching)
+    margin = problem.costs.collision_margin if problem.costs.collision_weight > 0 else 0.0
+    clearance, pair = blend_clearance(ctx, clearance_problem, qa, qb)
+    entry: dict[str, Any] = {"move": label, "blend_clearance": clearance, "blend_pair": pair,
+                             "pose": None, "poses": []}
+    if clearance >= 0.5 * margin:
+        return entry
+    found = _refine(ctx, problem, clearance_problem, qa, qb, clearance, 0.0, 1.0,
+                    0.5 * margin, REFINE_DEPTH, label)
+    entry["pose"] = next(r for at, r in found if at == 0.5)
+    entry["poses"] = [{"at": at, "pose": r} for at, r in found]
+    feasible = [r for _, r in found if r["feasible"]]
+    if feasible:
+        entry["via_clearance"] = min(r["_clearance"] for r in feasible)
+    for _, r in found:
+        r.pop("_clearance", None)
+    return entry
+
+
+def _refine(ctx: Context, problem: Any, clearance_problem: Any, qa: np.ndarray, qb: np.ndarray,
+            clearance: float, s0: float, s1: float, enough: float, depth: int, label: str
+            ) -> list[tuple[float, dict[str, Any]]]:
+    """Via poses of the move qa -> qb (the part s0..s1 of the whole move), in order: one half
+    way, then, where a half still collides, one half way along that half (down to `depth`).
+    Each record is kept only if moving through it is clearer than the straight blend (by at
+    least MIN_GAIN: the body stops at every via pose)."""
+    middle = blend(qa, qb, 0.5)
+    at = 0.5 * (s0 + s1)
+    pinned = pinned_contacts(ctx, problem.contacts, [qa, qb])
+    sub = dataclasses.replace(problem, contacts=pinned, q_nominal=middle,
+                              candidate_id=f"{problem.candidate_id}@{at:g}")
+    result = ctx.optimizer.solve(sub, q0=middle)
+    verdict = judge(ctx, sub, result.q)
+    record = pose_record(ctx, sub, result.q, verdict, {"between": label, "at": at})
+    if not record["feasible"]:
+        return [(at, record)]
+    first, _ = blend_clearance(ctx, clearance_problem, qa, result.q)
+    second, _ = blend_clearance(ctx, clearance_problem, result.q, qb)
+    record["_clearance"] = min(first, second)
+    if record["_clearance"] < clearance + MIN_GAIN:
+        record["feasible"] = False
+        record["violations"] = record["violations"] + [
+            f"collision: moving through this pose is not clearer ({record['_clearance']:.3f} m)"
+            f" than the straight blend ({clearance:.3f} m) by {MIN_GAIN} m"]
+        return [(at, record)]
+    out: list[tuple[float, dict[str, Any]]] = []
+    q_mid = result.q
+    if depth > 1 and first < enough:
+        out += [x for x in _refine(ctx, problem, clearance_problem, qa, q_mid, first, s0, at,
+                                   enough, depth - 1, label) if x[1]["feasible"]]
+    out.append((at, record))
+    if depth > 1 and second < enough:
+        out += [x for x in _refine(ctx, problem, clearance_problem, q_mid, qb, second, at, s1,
+                                   enough, depth - 1, label) if x[1]["feasible"]]
+    return out

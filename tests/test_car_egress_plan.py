@@ -1,0 +1,124 @@
+"""The car egress plan, checked by oracles that share no code with the planner.
+
+Pinocchio recomputes the statics of every pose the controller will pass through (the chosen
+sequence, the support poses and the via poses); PyBullet, with the environment's true
+primitives rather than the planner's spheres, measures how close the straight blends and
+the blends through via poses come to the vehicle; plain geometry checks that the feet never
+overlap and that kept feet do not slide.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+import pybullet as p
+import pytest
+from plan_oracle import assert_static_equilibrium, transition_records, urdf_model
+
+from contactplan.emulator.world import RobotBody, build_environment
+from contactplan.plan.planner import plan_task
+from contactplan.spec.project import LoadedTask, load_task
+
+TASK = Path(__file__).resolve().parents[1] / "tasks" / "car_egress.yaml"
+SUPPORT = {"floor_pan", "platform", "ground", "dash_bar", "seat_jig"}  # surfaces touched
+
+
+@pytest.fixture(scope="module")
+def loaded() -> LoadedTask:
+    return load_task(TASK)
+
+
+@pytest.fixture(scope="module")
+def plan(loaded: LoadedTask) -> dict:
+    document, _ = plan_task(loaded, workers=2)
+    return document
+
+
+def _chosen(plan: dict) -> list[dict]:
+    by_id = {c["id"]: c for phase in plan["phases"] for c in phase["candidates"]}
+    return [by_id[n] for n in plan["sequence"]]
+
+
+def test_every_pose_on_the_way_is_balanced(plan: dict) -> None:
+    model, data = urdf_model(plan)
+    records = [r for r in _chosen(plan) + transition_records(plan) if r["feasible"]]
+    for record in records:
+        assert_static_equilibrium(model, data, record, plan["joint_names"])
+    assert len(records) >= len(plan["sequence"]) + 4
+
+
+def _sole_polygon(model: pin.Model, data: pin.Data, record: dict, foot: str) -> np.ndarray:
+    pin.framesForwardKinematics(model, data, np.array(record["q"]))
+    frames = [c["frame"] for c in record["contacts"] if c["contact"] == foot]
+    return np.array([data.oMf[model.getFrameId(f)].translation[:2] for f in frames])
+
+
+def _separated(a: np.ndarray, b: np.ndarray) -> bool:
+    """Separating-axis test of two convex polygons (vertices in order)."""
+    for poly in (a, b):
+        for i in range(len(poly)):
+            edge = poly[(i + 1) % len(poly)] - poly[i]
+            axis = np.array([-edge[1], edge[0]])
+            if (a @ axis).max() < (b @ axis).min() or (b @ axis).max() < (a @ axis).min():
+                return True
+    return False
+
+
+def test_the_feet_never_overlap(plan: dict) -> None:
+    model, data = urdf_model(plan)
+    for record in _chosen(plan):
+        feet = {c["contact"] for c in record["contacts"] if c["contact"] in ("l_foot", "r_foot")}
+        if feet == {"l_foot", "r_foot"}:
+            left = _sole_polygon(model, data, record, "l_foot")
+            right = _sole_polygon(model, data, record, "r_foot")
+            assert _separated(left, right), record["id"]
+
+
+def _clearance(cid: int, robot: RobotBody, bodies: dict[int, str], qs: list[np.ndarray]) -> float:
+    worst = np.inf
+    for q in qs:
+        q = q.copy()
+        q[3:7] /= np.linalg.norm(q[3:7])
+        robot.place(q)
+        for body, name in bodies.items():
+            if name in SUPPORT:
+                continue
+            for point in p.getClosestPoints(robot.body, body, 0.2, physicsClientId=cid):
+                worst = min(worst, point[8])
+    return worst
+
+
+def _line(qa: np.ndarray, qb: np.ndarray, n: int = 8) -> list[np.ndarray]:
+    return [(1 - s) * qa + s * qb for s in np.linspace(0.0, 1.0, n + 1)[1:-1]]
+
+
+def test_via_poses_keep_the_body_clearer_of_the_vehicle(loaded: LoadedTask, plan: dict) -> None:
+    cid = p.connect(p.DIRECT)
+    try:
+        bodies = build_environment(cid, loaded.environment)
+        robot = RobotBody.load(cid, loaded.urdf_path)
+        chosen = _chosen(plan)
+        gains = []
+        for k, transition in enumerate(plan["transitions"]):
+            ends = {"a": chosen[k]["q"], "b": chosen[k + 1]["q"]}
+            if transition["support_pose"] is not None:
+                ends["support"] = transition["support_pose"]["q"]
+            for move in transition["via_poses"]:
+                stops = [np.array(v["pose"]["q"]) for v in move["poses"]
+                         if v["pose"]["feasible"]]
+                if not stops:
+                    continue
+                first, last = move["move"].split(">")
+                qa, qb = np.array(ends[first]), np.array(ends[last])
+                straight = _clearance(cid, robot, bodies, _line(qa, qb))
+                path = [qa, *stops, qb]
+                through = _clearance(cid, robot, bodies, [
+                    q for u, v in zip(path, path[1:], strict=False) for q in [*_line(u, v), v]])
+                gains.append(through - straight)
+        assert gains, "the car egress plan has via poses"
+        assert min(gains) > -0.01  # never notably worse than the straight blend
+        assert max(gains) > 0.005  # and better somewhere (by what a via must add)
+    finally:
+        p.disconnect(cid)

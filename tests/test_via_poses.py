@@ -1,0 +1,56 @@
+"""Via poses: a collision-free waypoint half way along a body move, in the plan and the timeline."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from contactplan.control.reference import VIA, segments
+from contactplan.plan.via import blend
+from contactplan.spec.project import load_task
+
+DATA = Path(__file__).parent / "data"
+
+
+def test_blend_interpolates_joints_and_keeps_a_unit_quaternion() -> None:
+    qa = np.zeros(10)
+    qb = np.zeros(10)
+    qa[6] = 1.0  # identity
+    half = np.sin(0.5 * np.pi / 2)  # 90 degrees about z
+    qb[5], qb[6] = half, np.cos(0.5 * np.pi / 2)
+    qa[7:], qb[7:] = [0.0, 1.0, -1.0], [1.0, 3.0, 1.0]
+    qb[:3] = [1.0, 2.0, 3.0]
+    q = blend(qa, qb, 0.5)
+    assert np.allclose(q[:3], [0.5, 1.0, 1.5])
+    assert np.allclose(q[7:], [0.5, 2.0, 0.0])
+    assert np.isclose(np.linalg.norm(q[3:7]), 1.0)
+    assert np.isclose(2 * np.arctan2(q[5], q[6]), np.pi / 4)  # half the turn
+    assert np.allclose(blend(qa, qb, 0.0), qa) and np.allclose(blend(qa, qb, 1.0), qb)
+
+
+def test_timeline_passes_through_a_via_half_way_through_its_move() -> None:
+    task = load_task(DATA / "seated_foot_out.yaml").task
+    plain = segments(task, [True])
+    with_via = segments(task, [True], [{f"{VIA}support>b@0.5": object()}])
+    keys, via_keys = plain[1].keyframes, with_via[1].keyframes
+    assert len(via_keys) == len(keys) + 1
+    (t_via, label), = [(t, k) for t, k in via_keys if k.startswith(VIA)]
+    assert label == f"{VIA}support>b@0.5"
+    before = [t for t, k in keys if k == "support"][-1]
+    end = keys[-1][0]
+    assert np.isclose(t_via, 0.5 * (before + end))
+    # the body move, the shift and the durations are those of the plain timeline
+    assert with_via[1].body == plain[1].body
+    assert with_via[1].shift_end == plain[1].shift_end
+    assert with_via[1].duration == plain[1].duration
+
+
+def test_several_vias_are_placed_in_order_at_their_shares() -> None:
+    task = load_task(DATA / "seated_foot_out.yaml").task
+    labels = {f"{VIA}support>b@{s}": object() for s in (0.75, 0.25, 0.5)}
+    keys = segments(task, [True], [labels])[1].keyframes
+    vias = [(t, k) for t, k in keys if k.startswith(VIA)]
+    assert [k for _, k in vias] == [f"{VIA}support>b@{s}" for s in (0.25, 0.5, 0.75)]
+    times = [t for t, _ in keys]
+    assert times == sorted(times)
