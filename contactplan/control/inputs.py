@@ -4,7 +4,7 @@ The paper's operator adjusted the lifting foot from the knee cameras and could m
 by hand. Here the same adjustments come from a file (`--inputs FILE`):
 
     inputs:
-      - {time: 12.0, target: r_foot, offset: [0.02, 0.0, 0.0], ramp: 1.0}
+      - {time: 12.0, target: swing_foot, offset: [0.02, 0.0, 0.0], ramp: 1.0}
       - {time: 30.0, target: base, offset: [0.0, -0.01, 0.0]}
 
 Each offset [m, world frame] ramps in linearly over `ramp` seconds from `time` and stays.

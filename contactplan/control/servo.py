@@ -1,7 +1,7 @@
 """The joint servo law (the paper's Eq. 8), as a torque command for a torque-driven robot.
 
 cmd = tau_d + Kp (theta_d - theta) + Kd (thetadot_d - thetadot) + Kf (tau_d - tau).
-On the hydraulic Atlas `cmd` was a valve command and the static torque came from the valve's
+On the paper's hydraulic robot `cmd` was a valve command and the static torque came from the valve's
 pressure loop; here the command is a torque, so the static torque tau_d of the plan is fed
 forward explicitly (without it, PD alone lets a pose whose CoM is off the support sag and
 tip). Kf is zero except during a soft touchdown, when the ankle's position gains drop, its

@@ -23,6 +23,7 @@ from contactplan.spec.task import (
     TaskSpec,
 )
 from contactplan.spec.urdf_info import UrdfInfo, read_urdf
+from contactplan.spec.urdf_source import locate_urdf, prepare_urdf
 from contactplan.spec.validate import validate_source
 from contactplan.spec.yaml_source import Loc, YamlSource, load_yaml
 
@@ -38,7 +39,7 @@ class LoadedTask:
     task_path: Path
     robot_path: Path
     environment_path: Path
-    urdf_path: Path
+    urdf_path: Path  # the URDF every engine loads (a prepared copy: see spec/urdf_source.py)
     sources: dict[str, YamlSource] = field(default_factory=dict)
 
     def files(self) -> list[Path]:
@@ -292,9 +293,7 @@ def load_task(task_path: str | Path) -> LoadedTask:
             problems.extend(exc.problems)
     if problems or robot is None or env is None:
         raise SpecError(problems)
-    urdf_path = (robot_path.parent / robot.urdf).resolve()
-    if not urdf_path.is_file():
-        raise SpecError([robot_src.problem(("urdf",), f"file not found: {urdf_path}")])
+    urdf_path = prepare_urdf(robot, locate_urdf(robot, robot_path, robot_src), robot_src)
     try:
         urdf = read_urdf(urdf_path)
     except ValueError as exc:
