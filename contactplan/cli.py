@@ -197,7 +197,12 @@ def run(
         Path | None, typer.Option("--inputs", help="timed operator inputs (YAML)")
     ] = None,
     gui: Annotated[bool, typer.Option("--gui", help="show the PyBullet window")] = False,
-    seed: Annotated[int, typer.Option("--seed", help="sensor-noise seed")] = 0,
+    seed: Annotated[int | None, typer.Option(
+        "--seed", help="run trial SEED of a campaign: the emulator gets that trial's faults "
+        "(default randomization, or --campaign FILE); without it the nominal run")] = None,
+    campaign_file: Annotated[
+        Path | None, typer.Option("--campaign", help="campaign file for --seed (YAML)")
+    ] = None,
     workers: Annotated[
         int | None, typer.Option("--workers", "-j", help="planning processes (default: all cores)")
     ] = None,
@@ -211,6 +216,9 @@ def run(
     from contactplan.run import execute
     from contactplan.spec.project import load_task
 
+    if campaign_file is not None and seed is None:
+        typer.echo("error: --campaign needs --seed (which trial to run)", err=True)
+        raise typer.Exit(code=2)
     loaded = guarded(lambda: load_task(task))
     if plan_file is not None:
         try:
@@ -228,8 +236,14 @@ def run(
     if not as_json:
         typer.echo("executing on the emulator (headless)..." if not gui else "executing...",
                    err=True)
-    summary, _ = guarded(lambda: execute(loaded, document, out, gui=gui, seed=seed,
-                                         inputs_path=inputs, max_time=max_time))
+    faults = None
+    if seed is not None:  # the same faults the campaign's trial `seed` had
+        from contactplan.campaign.command import trial_faults
+
+        faults = guarded(lambda: trial_faults(loaded, document, campaign_file, seed))
+    summary, _ = guarded(lambda: execute(loaded, document, out, gui=gui, seed=seed or 0,
+                                         inputs_path=inputs, max_time=max_time,
+                                         faults=faults))
     if as_json:
         json.dump(summary.as_dict(), sys.stdout, indent=2)
         sys.stdout.write("\n")
@@ -249,6 +263,47 @@ def run(
 
 
 @app.command()
+def campaign(
+    task: TaskArg,
+    trials: Annotated[int, typer.Option("--trials", "-n", min=1, help="number of trials")],
+    seed: Annotated[int, typer.Option("--seed", min=0, help="first trial seed")] = 0,
+    workers: Annotated[
+        int | None, typer.Option("--workers", "-j", help="local processes (default: all cores)")
+    ] = None,
+    ray_address: Annotated[
+        str | None, typer.Option("--ray", help="run on this Ray cluster ('auto', 'local', ...)")
+    ] = None,
+    campaign_file: Annotated[
+        Path | None, typer.Option("--campaign", help="campaign file (default randomization)")
+    ] = None,
+    out: Annotated[
+        Path, typer.Option("-o", "--out", help="output directory")
+    ] = Path("out/campaign"),
+    keep_logs: Annotated[bool, typer.Option("--keep-logs", help="keep each trial's log")] = False,
+    as_json: Annotated[bool, typer.Option("--json", help="print the summary as JSON")] = False,
+    max_time: Annotated[
+        float | None, typer.Option("--max-time", help="stop each trial after this sim time (s)")
+    ] = None,
+    require: Annotated[
+        float, typer.Option("--require", help="exit 1 if the success rate is below this")
+    ] = 0.0,
+    plan_file: Annotated[
+        Path | None, typer.Option("--plan", help="use this plan.json instead of planning")
+    ] = None,
+) -> None:
+    """Plan once, execute N randomized trials (model, environment, sensor, latency errors
+    and events), report the success rate and every failure's seed."""
+    from contactplan.campaign.command import campaign_command
+    from contactplan.spec.project import load_task
+
+    loaded = guarded(lambda: load_task(task))
+    summary = guarded(lambda: campaign_command(
+        loaded, task, trials, seed, workers, ray_address, campaign_file, out, keep_logs,
+        as_json, max_time, plan_file))
+    raise typer.Exit(code=0 if summary["success_rate"] >= require else 1)
+
+
+@app.command()
 def replay(
     run_log: Annotated[Path, typer.Argument(help="run log (run.mcap)", show_default=False)],
     out: Annotated[
@@ -264,6 +319,41 @@ def replay(
     from contactplan.analysis.replay import replay as replay_log
 
     raise typer.Exit(code=guarded(lambda: replay_log(run_log, out, as_json, repair)))
+
+
+@app.command()
+def edit(
+    task: TaskArg,
+    phase: Annotated[str, typer.Option("--phase", help="phase whose nominal pose to edit")],
+    nominal: Annotated[int, typer.Option("--nominal", help="which of its nominal poses")] = 0,
+    port: Annotated[int, typer.Option("--port", help="port on 127.0.0.1")] = 8080,
+) -> None:
+    """Edit a phase's nominal pose in the browser (a local page on 127.0.0.1)."""
+    import time
+
+    from contactplan.spec.project import load_task
+
+    try:
+        from contactplan.edit.server import EditorApp
+        from contactplan.edit.session import EditSession
+    except ImportError as exc:
+        typer.echo(f"error: the editor needs the optional packages of contactplan[edit] "
+                   f"({exc.name} is missing)", err=True)
+        raise typer.Exit(code=1) from None
+    loaded = guarded(lambda: load_task(task))
+    session = guarded(lambda: EditSession(loaded, phase, nominal))
+    editor = guarded(lambda: EditorApp(session, port=port,
+                                       on_save=lambda message: typer.echo(message)))
+    typer.echo(f"editing phase '{phase}' of {loaded.task_path} (Ctrl-C to stop)", err=True)
+    typer.echo(f"open {editor.url}")
+    sys.stdout.flush()
+    try:
+        while True:
+            time.sleep(0.5)
+    except KeyboardInterrupt:
+        pass
+    finally:
+        editor.stop()
 
 
 def plan_summary(document: dict) -> dict:

@@ -176,10 +176,17 @@ def test_atlas_placement_and_joint_order_match_pinocchio() -> None:
     q = pin.randomConfiguration(model, -np.ones(model.nq), np.ones(model.nq))
     q[:3] = rng.normal(size=3)
     q[7:] = rng.uniform(model.lowerPositionLimit[7:], model.upperPositionLimit[7:])
+    # pinocchio's random quaternion comes from its own (unseeded) generator, with either
+    # sign; q and -q are the same orientation
+    if q[6] < 0:
+        q[3:7] = -q[3:7]
     void = EnvironmentSpec(name="void", ground=None)
     with Emulator.from_files(ATLAS_YAML, _write_env(void), q) as emu:
         assert emu.joint_names == list(model.names[2:])
-        np.testing.assert_allclose(emu.truth().q, q, atol=1e-9)
+        truth = emu.truth().q.copy()
+        if truth[6] < 0:
+            truth[3:7] = -truth[3:7]
+        np.testing.assert_allclose(truth, q, atol=1e-9)
         _check_poses_against_pinocchio(emu, ATLAS_URDF, q)
 
 

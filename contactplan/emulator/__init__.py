@@ -31,7 +31,28 @@ def _import_pybullet_quietly() -> None:
 _import_pybullet_quietly()
 
 from contactplan.emulator.emulator import ContactTruth, Emulator, Truth  # noqa: E402
+from contactplan.emulator.faults import (  # noqa: E402
+    ContactLoss,
+    Faults,
+    FrictionPatch,
+    InertiaError,
+    Placement,
+    Push,
+)
 from contactplan.emulator.render import Camera, render_configuration  # noqa: E402
 from contactplan.emulator.sensors import SensorNoise  # noqa: E402
 
-__all__ = ["Camera", "ContactTruth", "Emulator", "SensorNoise", "Truth", "render_configuration"]
+__all__ = [
+    "Camera",
+    "ContactLoss",
+    "ContactTruth",
+    "Emulator",
+    "Faults",
+    "FrictionPatch",
+    "InertiaError",
+    "Placement",
+    "Push",
+    "SensorNoise",
+    "Truth",
+    "render_configuration",
+]

@@ -1,7 +1,10 @@
 """Joint actuation: pure torque control, clipped to the URDF effort limits like real drives.
 
 PyBullet creates a velocity motor on every joint by default, which would silently hold the
-robot; those are switched off once, and afterwards torques are the only joint input.
+robot; those are switched off once, and afterwards torques are the only joint input. An
+injected Coulomb joint friction reuses that motor: a velocity motor with target 0 and a
+force bound f is Bullet's implicit (chatter-free) friction of at most f, and it keeps acting
+alongside the torque command (measured: a torque tau > f accelerates the joint like tau - f).
 """
 
 from __future__ import annotations
@@ -17,7 +20,14 @@ class TorqueActuators:
     step; the clipping statistics count one sample per joint per step.
     """
 
-    def __init__(self, cid: int, body: int, indices: np.ndarray, effort: np.ndarray) -> None:
+    def __init__(
+        self,
+        cid: int,
+        body: int,
+        indices: np.ndarray,
+        effort: np.ndarray,
+        friction: np.ndarray | None = None,
+    ) -> None:
         self.cid = cid
         self.body = body
         self.indices = [int(i) for i in indices]
@@ -34,17 +44,22 @@ class TorqueActuators:
             self.indices,
             p.VELOCITY_CONTROL,
             targetVelocities=[0.0] * len(self.indices),
-            forces=[0.0] * len(self.indices),
+            forces=[0.0] * len(self.indices) if friction is None else [float(f) for f in friction],
             physicsClientId=cid,
         )
 
-    def write(self, torques: np.ndarray) -> None:
-        """Store a new command; values beyond the effort limit saturate."""
+    def check(self, torques: np.ndarray) -> np.ndarray:
+        """The command as a float array, or a ValueError if it has the wrong shape or NaNs."""
         tau = np.asarray(torques, dtype=float)
         if tau.shape != self.effort.shape:
             raise ValueError(f"torques have shape {tau.shape}, expected {self.effort.shape}")
         if not np.all(np.isfinite(tau)):
             raise ValueError("torque command contains NaN or infinity")
+        return tau
+
+    def write(self, torques: np.ndarray) -> None:
+        """Store a new command; values beyond the effort limit saturate."""
+        tau = self.check(torques)
         self.command = tau.copy()
         self.applied = np.clip(tau, -self.effort, self.effort)
         self.clipped = np.abs(tau) > self.effort

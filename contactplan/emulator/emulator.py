@@ -8,6 +8,8 @@ initial placement at `q0`.
 
 from __future__ import annotations
 
+import tempfile
+from collections import deque
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -17,12 +19,23 @@ import pybullet as p
 
 from contactplan.control.hardware import SensorData
 from contactplan.emulator.actuation import TorqueActuators
+from contactplan.emulator.events import EventSchedule
+from contactplan.emulator.faults import Faults, write_perturbed_urdf
 from contactplan.emulator.geometry import cross, quat_matrix
 from contactplan.emulator.render import Camera, render
 from contactplan.emulator.sensors import GRAVITY, ContactSet, ImuModel, SensorNoise
-from contactplan.emulator.world import Pose, RobotBody, build_environment
+from contactplan.emulator.world import (
+    GROUND_NAME,
+    Pose,
+    RobotBody,
+    add_patch,
+    build_environment,
+    clearance,
+    move_body,
+)
 from contactplan.spec.environment import EnvironmentSpec
 from contactplan.spec.robot import RobotSpec
+from contactplan.spec.urdf_source import locate_urdf, prepare_urdf
 from contactplan.spec.validate import validate_source
 from contactplan.spec.yaml_source import load_yaml
 
@@ -80,17 +93,25 @@ class Emulator:
         seed: int = 0,
         joint_damping: float = 0.0,
         solver_iterations: int | None = None,
+        faults: Faults | None = None,
     ) -> None:
         if not dt > 0.0:
             raise ValueError(f"dt must be positive, got {dt}")
         self.dt = float(dt)
         self.spec = robot
-        self.noise = noise or SensorNoise()
+        self.faults = faults or Faults()
+        if self.faults.latency_ticks < 0:
+            raise ValueError(f"latency_ticks must be >= 0, got {self.faults.latency_ticks}")
+        self.noise = noise or self.faults.noise or SensorNoise()
         self._rng = np.random.default_rng(seed)
+        self._pending: deque[tuple[int, np.ndarray]] = deque()  # (due step, command)
+        self.start_lift = 0.0  # [m] the start pose was raised by this to clear moved bodies
+        self._events: EventSchedule | None = None
         self._cid = p.connect(p.GUI if gui else p.DIRECT)
         try:
             self._setup(robot, environment, Path(urdf), joint_damping, solver_iterations)
             self.robot.place(np.asarray(q0, dtype=float))
+            self._inject(environment, np.asarray(q0, dtype=float))
         except BaseException:
             self.close()
             raise
@@ -114,15 +135,26 @@ class Emulator:
         if solver_iterations is not None:
             p.setPhysicsEngineParameter(numSolverIterations=solver_iterations, physicsClientId=cid)
         self.environment = build_environment(cid, environment)
-        self.robot = RobotBody.load(cid, urdf)
+        if self.faults.inertia:  # the emulated robot's true inertias; the model keeps the URDF's
+            with tempfile.TemporaryDirectory(prefix="contactplan-urdf-") as tmp:
+                true_urdf = write_perturbed_urdf(urdf, self.faults.inertia, Path(tmp) / urdf.name)
+                self.robot = RobotBody.load(cid, true_urdf)
+        else:
+            self.robot = RobotBody.load(cid, urdf)
         self.robot.configure_dynamics(joint_damping)
+        self._configure_joint_faults(joint_damping)
         if spec.base_link != self.robot.base_link:
             raise ValueError(
                 f"robot base_link '{spec.base_link}' is not the URDF root '{self.robot.base_link}'"
             )
         self.joint_names: list[str] = list(self.robot.joint_names)
+        friction = None
+        if self.faults.joint_friction:
+            friction = np.array(
+                [self.faults.joint_friction.get(n, 0.0) for n in self.robot.joint_names]
+            )
         self.actuators = TorqueActuators(
-            cid, self.robot.body, self.robot.joint_indices, self.robot.effort
+            cid, self.robot.body, self.robot.joint_indices, self.robot.effort, friction
         )
         self.feet: dict[str, _Foot] = {}
         for name, foot in spec.feet.items():
@@ -149,9 +181,10 @@ class Emulator:
     ) -> Emulator:
         """Build from `robot.yaml` (its URDF path is relative to it) and an environment file."""
         robot_spec_path = Path(robot_spec_path)
-        robot: RobotSpec = load_spec(robot_spec_path, RobotSpec)
+        source = load_yaml(robot_spec_path)
+        robot: RobotSpec = validate_source(RobotSpec, source)
         environment: EnvironmentSpec = load_spec(environment_spec_path, EnvironmentSpec)
-        urdf = (robot_spec_path.parent / robot.urdf).resolve()
+        urdf = prepare_urdf(robot, locate_urdf(robot, robot_spec_path, source), source)
         return cls(robot, environment, q0, urdf=urdf, **kwargs)
 
     # -- Hardware ----------------------------------------------------------------------------
@@ -167,11 +200,23 @@ class Emulator:
         return self.steps * self.dt
 
     def write(self, torques: np.ndarray) -> None:
-        """Command joint torques, held until the next write; clipped to the effort limits."""
-        self.actuators.write(torques)
+        """Command joint torques, held until the next write; clipped to the effort limits.
+
+        With an injected latency of k ticks, a command reaches the joints k physics steps
+        after it is written (until then the previous one is held).
+        """
+        k = self.faults.latency_ticks
+        if k == 0:
+            self.actuators.write(torques)
+        else:
+            self._pending.append((self.steps + k, self.actuators.check(torques).copy()))
 
     def step(self) -> None:
         """Integrate one physics step with the held torque command."""
+        while self._pending and self._pending[0][0] <= self.steps:
+            self.actuators.write(self._pending.popleft()[1])
+        if self._events is not None:
+            self._events.before_step(self.steps)
         self.actuators.apply()
         self._base_at_collision = (self._base_pose[0], self._base_rotation)
         p.stepSimulation(physicsClientId=self._cid)
@@ -314,6 +359,87 @@ class Emulator:
             self.close()
         except Exception:  # interpreter shutdown: pybullet may already be gone
             pass
+
+    # -- fault injection -------------------------------------------------------------------
+
+    def _configure_joint_faults(self, joint_damping: float) -> None:
+        unknown = sorted(
+            (set(self.faults.joint_damping) | set(self.faults.joint_friction))
+            - set(self.robot.joint_names)
+        )
+        if unknown:
+            raise ValueError(f"joint faults for joints not in the robot: {unknown}")
+        for name, extra in self.faults.joint_damping.items():
+            index = int(self.robot.joint_indices[self.robot.joint_names.index(name)])
+            p.changeDynamics(
+                self.robot.body,
+                index,
+                jointDamping=joint_damping + extra,
+                physicsClientId=self._cid,
+            )
+
+    def _body_ids(self, name: str) -> list[int]:
+        ids = [i for i, n in self.environment.items() if n == name]
+        if not ids:
+            raise ValueError(f"no environment body '{name}'")
+        return ids
+
+    def _inject(self, environment: EnvironmentSpec, q0: np.ndarray) -> None:
+        """Apply the environment and event faults once the robot stands at its start pose."""
+        f, cid = self.faults, self._cid
+        for name, mu in f.body_friction.items():
+            for body in self._body_ids(name):
+                p.changeDynamics(body, -1, lateralFriction=mu, physicsClientId=cid)
+        if f.placement:
+            self._misplace(q0)
+        half_heights = {b.name: 0.5 * b.size[2] for b in environment.bodies if b.size}
+        ground = environment.ground.height if environment.ground is not None else 0.0
+        for patch in f.patches:
+            if patch.body == GROUND_NAME:
+                host, top = None, 0.0
+            else:
+                if patch.body not in half_heights:
+                    raise ValueError(f"friction patch on '{patch.body}', which is not a box")
+                host, top = self._body_ids(patch.body)[0], half_heights[patch.body]
+            pad = add_patch(cid, host, ground, top, patch.center, patch.size, patch.friction)
+            self.environment[pad] = patch.body  # a part of its host for contacts and scoring
+        if not (f.pushes or f.contact_losses):
+            return
+        self._events = EventSchedule(cid, self.robot.body, self.dt)
+        for push in f.pushes:
+            link = push.link or self.spec.torso_link
+            if link not in self.robot.link_index:
+                raise ValueError(f"push on '{link}', which is not a URDF link")
+            self._events.add_push(push, self.robot.link_index[link])
+        for loss in f.contact_losses:
+            self._events.add_loss(loss, self._point_links(loss.point), self._body_ids(loss.body))
+
+    def _point_links(self, point: str) -> list[int]:
+        """Link indices of the rigid body carrying a robot point or foot."""
+        if point in self.spec.feet:
+            return self.feet[point].links
+        frame = self.spec.points.get(point) or self.spec.hands.get(point)
+        if frame is None or frame not in self.robot.link_index:
+            raise ValueError(f"'{point}' is not a robot point or foot")
+        return self.robot.rigid_group(self._body_of_link[self.robot.link_index[frame]])
+
+    def _misplace(self, q0: np.ndarray) -> None:
+        """Move the misplaced bodies; raise the start pose out of any new overlap."""
+        cid, body = self._cid, self.robot.body
+        ids = list(self.environment)
+        before = clearance(cid, body, ids)
+        for name, error in self.faults.placement.items():
+            for env_body in self._body_ids(name):
+                move_body(cid, env_body, error.offset, error.yaw)
+        q = q0.copy()
+        for _ in range(5):
+            after = clearance(cid, body, ids)
+            overlap = max(min(before[i], 0.0) - after[i] for i in ids)
+            if overlap <= 1.0e-4:
+                break
+            q[2] += overlap + 5.0e-4
+            self.robot.place(q)
+        self.start_lift = float(q[2] - q0[2])
 
     # -- internals -----------------------------------------------------------------------------
 

@@ -252,3 +252,58 @@ class RobotBody:
         p.resetBaseVelocity(self.body, [0, 0, 0], [0, 0, 0], physicsClientId=self.cid)
         for index, value in zip(self.joint_indices, q[7:], strict=True):
             p.resetJointState(self.body, int(index), float(value), 0.0, physicsClientId=self.cid)
+
+
+# -- placement errors and friction patches (fault injection) ---------------------------------
+
+
+def move_body(cid: int, body: int, offset: Sequence[float], yaw: float) -> None:
+    """Shift a static body by `offset` [m] and turn it by `yaw` [rad] about the world
+    vertical through its centre (placement errors are applied after building the world)."""
+    position, orientation = p.getBasePositionAndOrientation(body, physicsClientId=cid)
+    turn = p.getQuaternionFromEuler((0.0, 0.0, yaw))
+    orientation = quat_multiply(np.asarray(turn), np.asarray(orientation))
+    p.resetBasePositionAndOrientation(
+        body,
+        (np.asarray(position) + np.asarray(offset)).tolist(),
+        (orientation / np.linalg.norm(orientation)).tolist(),
+        physicsClientId=cid,
+    )
+
+
+PATCH_THICKNESS = 0.002  # [m]; the pad stands half of it (1 mm) proud of the surface
+
+
+def add_patch(
+    cid: int,
+    host: int | None,
+    ground_height: float,
+    top_half_height: float,
+    center: Sequence[float],
+    size: Sequence[float],
+    friction: float,
+) -> int:
+    """A thin static pad on the top face of `host` (None: the ground), in the host's frame."""
+    half = [0.5 * size[0], 0.5 * size[1], 0.5 * PATCH_THICKNESS]
+    col = p.createCollisionShape(p.GEOM_BOX, halfExtents=half, physicsClientId=cid)
+    vis = p.createVisualShape(
+        p.GEOM_BOX, halfExtents=half, rgbaColor=[0.3, 0.5, 0.9, 1.0], physicsClientId=cid
+    )
+    local = np.array([center[0], center[1], top_half_height])
+    if host is None:
+        position, orientation = local + np.array([0.0, 0.0, ground_height]), (0, 0, 0, 1)
+    else:
+        host_position, host_orientation = p.getBasePositionAndOrientation(host, physicsClientId=cid)
+        position = np.asarray(host_position) + quat_matrix(np.asarray(host_orientation)) @ local
+        orientation = host_orientation
+    return _static_body(cid, col, vis, tuple(position.tolist()), tuple(orientation), friction)
+
+
+def clearance(cid: int, robot: int, bodies: Sequence[int], reach: float = 0.05) -> dict[int, float]:
+    """Smallest signed distance [m] between the robot and each body (negative: overlap);
+    bodies farther than `reach` get +inf."""
+    out: dict[int, float] = {}
+    for body in bodies:
+        points = p.getClosestPoints(robot, body, reach, physicsClientId=cid)
+        out[body] = min((float(cp[8]) for cp in points), default=float("inf"))
+    return out
