@@ -16,8 +16,9 @@ import numpy as np
 
 from contactplan.control.executor import ExecutionResult, Executor, TickRecord
 from contactplan.control.inputs import OperatorInputs
-from contactplan.control.reference import planned_poses
+from contactplan.control.reference import planned_poses, planned_vias
 from contactplan.emulator.emulator import Emulator, Truth
+from contactplan.emulator.faults import Faults
 from contactplan.log.writer import RunLogger
 from contactplan.model.robot import RobotModel
 from contactplan.spec.project import LoadedTask
@@ -157,14 +158,20 @@ def judge_success(loaded: LoadedTask, truth: Truth, result: ExecutionResult,
 
 def execute(loaded: LoadedTask, plan: dict[str, Any], out_dir: Path, *, gui: bool = False,
             seed: int = 0, inputs_path: Path | None = None, max_time: float | None = None,
-            profile: bool = False) -> tuple[RunSummary, ExecutionResult]:
-    """Run the plan on the emulator; writes `out_dir/run.mcap`."""
+            profile: bool = False, faults: Faults | None = None,
+            ) -> tuple[RunSummary, ExecutionResult]:
+    """Run the plan on the emulator; writes `out_dir/run.mcap`.
+
+    `faults` (a campaign trial's injected errors) reach the emulator only; the controller
+    keeps the nominal model. `seed` seeds the emulator's sensor noise.
+    """
     robot = RobotModel(loaded.urdf_path, loaded.robot)
     poses, supports = planned_poses(plan, robot, loaded.task)
+    vias = planned_vias(plan, robot, loaded.task)
     inputs = OperatorInputs.load(inputs_path, robot) if inputs_path else None
     out_dir.mkdir(parents=True, exist_ok=True)
     emulator = Emulator(loaded.robot, loaded.environment, poses[0].q, urdf=loaded.urdf_path,
-                        dt=loaded.task.controller.dt, gui=gui, seed=seed)
+                        dt=loaded.task.controller.dt, gui=gui, seed=seed, faults=faults)
     started = time.perf_counter()
     with emulator, RunLogger(out_dir / "run.mcap") as logger:
         for path in loaded.files():
@@ -175,9 +182,11 @@ def execute(loaded: LoadedTask, plan: dict[str, Any], out_dir: Path, *, gui: boo
                                   "effort_limits": json.dumps(robot.effort.tolist()),
                                   "mass": f"{robot.mass:.4f}"})
         logger.metadata("run", {"task": loaded.task.name, "seed": str(seed)})
+        if faults is not None:  # what was injected, for replay and failure analysis
+            logger.metadata("faults", {"json": json.dumps(faults.as_dict())})
         recorder = _Recorder(logger, emulator, robot.joint_names, robot.effort)
         executor = Executor(robot, loaded.task, poses, supports, emulator, inputs, recorder,
-                            profile)
+                            profile, vias)
         result = executor.run(max_time)
         wall = time.perf_counter() - started
         truth = emulator.truth()

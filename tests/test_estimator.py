@@ -466,3 +466,63 @@ def test_atlas_squatting_in_the_emulator(robot: RobotModel, spec: RobotSpec) -> 
     # the first ticks, before the contacts load, are on the pelvis; standing: always a toe
     assert set(refs[100:]) <= set(spec.feet)
     assert errors_mm.max() < 5.0  # the brief asks < 20 mm; measured < 1 mm
+
+
+def _heel_roll(robot: RobotModel, spec: RobotSpec, angle: float, duration: float):
+    """Oracle: the whole robot, joints frozen, rolls back about its left heel edge by `angle`
+    (the toe lifts); the left foot carries the weight at its heel (the centre of pressure)."""
+    model = pin.buildModelFromUrdf(str(URDF), pin.JointModelFreeFlyer())
+    data = model.createData()
+    weight = float(sum(i.mass for i in model.inertias)) * G
+    q0 = standing_q0(robot)
+    pin.framesForwardKinematics(model, data, q0)
+    foot = spec.feet["l_foot"]
+    sole0 = data.oMf[model.getFrameId(foot.sole)]
+    corners = [sole0.actInv(data.oMf[model.getFrameId(c)]).translation for c in foot.corners]
+    back = min(c[0] for c in corners)
+    heel = sole0.act(np.array([back, 0.0, 0.0]))
+    lateral = sole0.rotation[:, 1]
+    base0, rot0 = q0[:3].copy(), pin.Quaternion(q0[6], *q0[3:6]).toRotationMatrix()
+
+    def pose(t: float) -> tuple[np.ndarray, np.ndarray]:
+        s = 0.5 - 0.5 * np.cos(np.pi * np.clip(t / duration, 0.0, 1.0))
+        turn = pin.exp3(-angle * s * lateral)  # toe up
+        return heel + turn @ (base0 - heel), turn @ rot0
+
+    def sensors(t: float) -> SensorData:
+        h = 1e-4
+        (p_m, r_m), (p, r), (p_p, r_p) = (pose(t + d) for d in (-h, 0.0, h))
+        accel = r.T @ ((p_p - 2.0 * p + p_m) / h**2 + np.array([0.0, 0.0, G]))
+        q = np.concatenate([p, pin.Quaternion(r).coeffs(), q0[7:]])
+        pin.framesForwardKinematics(model, data, q)
+        sole = data.oMf[model.getFrameId(foot.sole)]
+        force = sole.rotation.T @ [0.0, 0.0, weight]
+        torque = np.cross([back, 0.0, 0.0], force)  # the load acts at the heel
+        wrenches = {"l_foot": np.concatenate([force, torque]), "r_foot": np.zeros(6)}
+        return SensorData(time=t, q=q0[7:].copy(), dq=np.zeros(len(q0) - 7),
+                          tau=np.zeros(len(q0) - 7), imu_orientation=pin.Quaternion(r).coeffs(),
+                          imu_angular_velocity=pin.log3(r_m.T @ r_p) / (2.0 * h),
+                          imu_linear_acceleration=accel, foot_wrench=wrenches)
+
+    return q0, pose, sensors
+
+
+@pytest.mark.parametrize("foot_point", ["toe", "center_of_pressure"])
+def test_a_foot_rolling_onto_its_heel(robot: RobotModel, spec: RobotSpec, foot_point: str) -> None:
+    """The toe leaves the ground when the foot rolls back: the toe model is then wrong by the
+    toe's rise, the centre-of-pressure model keeps the heel, which is where the load is."""
+    angle, duration = 0.2, 1.0
+    q0, pose, sensors = _heel_roll(robot, spec, angle, duration)
+    estimator = PelvisEstimator(robot, EstimatorSpec(foot_point=foot_point), DT)
+    estimator.reset(q0)
+    errors = []
+    for k in range(int(1.5 * duration / DT)):
+        t = k * DT
+        estimate = estimator.update(sensors(t))
+        errors.append(np.linalg.norm(estimate.position - pose(t)[0]))
+    assert estimate.reference_point == "l_foot"
+    final = errors[-1]
+    if foot_point == "toe":
+        assert final > 0.03  # the toe rose ~5 cm and the estimate went down with it
+    else:
+        assert max(errors) < 2e-3

@@ -91,6 +91,9 @@ class PelvisEstimator:
         self.feet: list[str] = list(robot.spec.feet)
         self._sole_ids = [robot.frame_id(robot.spec.feet[f].sole) for f in self.feet]
         self._toe_ids = [robot.frame_id(robot.spec.feet[f].toe) for f in self.feet]
+        self._use_cop = spec.foot_point == "center_of_pressure"
+        self._sole_box = [self._corner_box(robot, f) for f in self.feet]
+        self._min_cop_force = 0.02 * robot.mass * G  # below: the CoP is noise, keep the last
         base = self._model.frames[robot.frame_id(robot.spec.base_link)]
         if base.parentJoint != 1:
             raise ValueError(f"base link '{robot.spec.base_link}' is not the floating-base body")
@@ -124,6 +127,7 @@ class PelvisEstimator:
         self.velocity = np.zeros(3)
         self.reference: str | None = None  # chosen at the next update
         self.reference_position = q0[:3].copy()
+        self._anchor = np.zeros(3)  # reference point in the sole frame (centre-of-pressure mode)
         self._predict_next = False
 
     def update(self, sensors: SensorData) -> BaseEstimate:
@@ -150,7 +154,12 @@ class PelvisEstimator:
             position += k_pp * e_p - k_pv * velocity  # v = 0 is measured too
             velocity += k_vp * e_p - k_vv * velocity
         else:
-            toe = rotation @ self._toe_in_base(self._foot_index[reference])
+            i = self._foot_index[reference]
+            if self._use_cop:
+                toe = rotation @ self._rolling_point(i, sensors.foot_wrench.get(reference),
+                                                     rotation, switched)
+            else:
+                toe = rotation @ self._toe_in_base(i)
             if switched:
                 self.reference_position = position + toe  # latch: no jump
             (k_p,), (k_v,) = self._gain_values[reference]
@@ -204,6 +213,43 @@ class PelvisEstimator:
             if forces[best] - forces[self._foot_index[current]] <= band:
                 return current
         return self.feet[best]
+
+    def _rolling_point(self, foot: int, wrench: np.ndarray | None, rotation: np.ndarray,
+                       switched: bool) -> np.ndarray:
+        """Base-frame position of the foot's centre of pressure, the reference point.
+
+        The sole point under the centre of pressure is the one that stays put: anywhere while
+        the foot is flat, the heel edge when it rolls back. Each tick the reference moves to
+        the new centre of pressure along the sole, and its world position moves with it by
+        the same sole displacement, so a flat foot gives the same estimate as any fixed
+        point of it, and a rolling one keeps the point that touches.
+        """
+        sole = pin.updateFramePlacement(self._model, self._data, self._sole_ids[foot])
+        cop = self._anchor
+        if wrench is not None and wrench[2] > self._min_cop_force:
+            low, high = self._sole_box[foot]
+            cop = np.array([np.clip(-wrench[4] / wrench[2], low[0], high[0]),
+                            np.clip(wrench[3] / wrench[2], low[1], high[1]), 0.0])
+        if not switched:
+            step = sole.rotation @ (cop - self._anchor)
+            if not self._base_is_joint:
+                step = self._base_rotation_t @ step
+            self.reference_position = self.reference_position + rotation @ step
+        self._anchor = cop
+        point = sole.translation + sole.rotation @ cop
+        if self._base_is_joint:
+            return point
+        return self._base_rotation_t @ (point - self._base_offset)
+
+    def _corner_box(self, robot: RobotModel, foot: str) -> tuple[np.ndarray, np.ndarray]:
+        """Bounds of the sole corners in the sole frame (the centre of pressure stays inside)."""
+        assert robot.spec is not None
+        data = self._model.createData()
+        pin.framesForwardKinematics(self._model, data, robot.neutral())
+        sole = data.oMf[robot.frame_id(robot.spec.feet[foot].sole)]
+        corners = np.array([sole.actInv(data.oMf[robot.frame_id(c)]).translation
+                            for c in robot.spec.feet[foot].corners])
+        return corners.min(axis=0), corners.max(axis=0)
 
     def _toe_in_base(self, foot: int) -> np.ndarray:
         """Toe position relative to the base link origin, base frame (FK already done)."""

@@ -65,16 +65,17 @@ class Executor:
                  supports: list[PlannedPose | None], hardware: Hardware,
                  inputs: OperatorInputs | None = None,
                  observer: Callable[[TickRecord], None] | None = None,
-                 profile: bool = False) -> None:
+                 profile: bool = False,
+                 vias: list[dict[str, PlannedPose]] | None = None) -> None:
         self.robot = robot
         self.task = task
         self.poses = poses
         self.hw = hardware
         self.dt = task.controller.dt
-        self.segments = segments(task, [s is not None for s in supports])
+        self.segments = segments(task, [s is not None for s in supports], vias)
         self.segments[0].duration += task.controller.settle
         self.fsm = PhaseStateMachine(task, self.segments)
-        self.reference = ReferenceGenerator(robot, poses, supports, task)
+        self.reference = ReferenceGenerator(robot, poses, supports, task, vias)
         self.qp = OnlinePoseOptimizer(robot, task.controller)
         # the estimator and the static torques use their own model data (separate pinocchio
         # Data objects), so the QP's kinematics are never clobbered mid-tick
@@ -101,7 +102,7 @@ class Executor:
             return  # releases hand their load over during the shift itself
         if self.reference.supports[segment.phase] is None:
             return
-        shift_end = segment.keyframes[1][0]
+        shift_end = segment.shift_end
         local = self.fsm.local_time(now)
         if self._reached == self.fsm.index or local < shift_end - self.dt:
             return

@@ -35,6 +35,7 @@ HANDOVER_SHARE = 1.0  # last part of a shift in which a released contact gives u
 DROP_SHARE = 0.3  # part of the final move over which a dropped contact gives up its load
 APPROACH_DISTANCE = 0.05  # m off the surface from which a new contact comes in
 TOUCH_FORCE_SHARE = 0.05  # share of the robot's weight that makes a foot count as landed
+VIA = "via:"  # keyframe label of a via pose: "via:<from>><to>@<share of the move>"
 
 
 @dataclass
@@ -82,8 +83,19 @@ class Segment:
 
     @property
     def body(self) -> tuple[float, float]:
-        """The last body move (towards the next phase's pose)."""
-        return self.keyframes[-2][0], self.keyframes[-1][0]
+        """The last body move (towards the next phase's pose), via poses included."""
+        keys = [k for k in self.keyframes if not k[1].startswith(VIA)]
+        return keys[-2][0], keys[-1][0]
+
+    @property
+    def before_body(self) -> str:
+        """The keyframe the last body move starts from."""
+        return [k for k in self.keyframes if not k[1].startswith(VIA)][-2][1]
+
+    @property
+    def shift_end(self) -> float:
+        """When the body is on the support pose (0 without one)."""
+        return next((t for t, label in self.keyframes if label == "support"), 0.0)
 
 
 def _planned_pose(record: dict[str, Any], name: str, kinds: dict[str, str], robot: RobotModel,
@@ -131,17 +143,41 @@ def planned_poses(plan: dict[str, Any], robot: RobotModel, task: TaskSpec
     return poses, supports
 
 
+def planned_vias(plan: dict[str, Any], robot: RobotModel, task: TaskSpec
+                 ) -> list[dict[str, PlannedPose]]:
+    """Per transition, its feasible via poses by keyframe label (see plan/via.py)."""
+    frames = {_frame(robot, c.point, c.kind) for phase in task.phases for c in phase.contacts}
+    out: list[dict[str, PlannedPose]] = []
+    transitions = plan.get("transitions", [])
+    for k, phase in enumerate(task.phases[:-1]):
+        vias: dict[str, PlannedPose] = {}
+        entries = transitions[k].get("via_poses", []) if k < len(transitions) else []
+        kinds = {c.point: c.kind for p in (phase, task.phases[k + 1]) for c in p.contacts}
+        for entry in entries:
+            for via in entry.get("poses", []):
+                record = via["pose"]
+                if not record["feasible"]:
+                    continue
+                label = f"{VIA}{entry['move']}@{via['at']:g}"
+                vias[label] = _planned_pose(record, f"{phase.name}/{label}", kinds, robot,
+                                            frames)
+        out.append(vias)
+    return out
+
+
 def _frame(robot: RobotModel, point: str, kind: str) -> str:
     if kind == "planar" and robot.spec is not None:
         return robot.spec.feet[point].sole
     return robot.frame_of(point)
 
 
-def segments(task: TaskSpec, has_support: list[bool]) -> list[Segment]:
+def segments(task: TaskSpec, has_support: list[bool],
+             vias: list[dict[str, Any]] | None = None) -> list[Segment]:
     """The timeline skeleton: hold, transition, hold, ..., hold.
 
     A transition that lifts contacts first moves the body onto its planned support pose
-    (`shift`), holds it while the motions run, then moves to the next phase's pose.
+    (`shift`), holds it while the motions run, then moves to the next phase's pose. A body
+    move with a via pose (labels in `vias[k]`) passes through it half way.
     """
     transitions = {t.from_: t for t in task.transitions}
     out: list[Segment] = []
@@ -175,7 +211,22 @@ def segments(task: TaskSpec, has_support: list[bool]) -> list[Segment]:
                 keyframes.append((t, "b"))
             else:
                 keyframes = [(0.0, "a"), (t, "b")]
+        labels = vias[k] if vias is not None and k < len(vias) else {}
+        keyframes = _with_vias(keyframes, labels)
         out.append(Segment("transition", k, t, windows, keyframes, transition, moving))
+    return out
+
+
+def _with_vias(keyframes: list[tuple[float, str]], labels: Any) -> list[tuple[float, str]]:
+    """Insert each "via:x>y@s" a share s of the way between consecutive keyframes x -> y."""
+    out = [keyframes[0]]
+    for (t0, la), (t1, lb) in zip(keyframes, keyframes[1:], strict=False):
+        prefix = f"{VIA}{la}>{lb}@"
+        if la != lb:
+            shares = sorted((float(label[len(prefix):]), label) for label in labels
+                            if label.startswith(prefix))
+            out.extend((t0 + share * (t1 - t0), label) for share, label in shares)
+        out.append((t1, lb))
     return out
 
 
@@ -183,10 +234,12 @@ class ReferenceGenerator:
     """Desired pose, point targets and support set at (segment, time in segment)."""
 
     def __init__(self, robot: RobotModel, poses: list[PlannedPose],
-                 supports: list[PlannedPose | None], task: TaskSpec) -> None:
+                 supports: list[PlannedPose | None], task: TaskSpec,
+                 vias: list[dict[str, PlannedPose]] | None = None) -> None:
         self.robot = robot
         self.poses = poses
         self.supports = supports
+        self.vias = vias or [{} for _ in poses]
         self.task = task
         self.feet = set(robot.spec.feet) if robot.spec else set()
         # where contacts really are, relative to the plan: found by guarded touchdowns
@@ -206,6 +259,8 @@ class ReferenceGenerator:
             return self.poses[segment.phase]
         if label == "b":
             return self.poses[segment.phase + 1]
+        if label.startswith(VIA):
+            return self.vias[segment.phase][label]
         support = self.supports[segment.phase]
         assert support is not None
         return support
@@ -279,8 +334,7 @@ class ReferenceGenerator:
                 if soft:
                     compliant.add(name)
             elif window is not None and isinstance(window.motion, ReleaseMotion):
-                shift = segment.keyframes[1][0] if self.supports[segment.phase] is not None \
-                    else 0.0
+                shift = segment.shift_end if self.supports[segment.phase] is not None else 0.0
                 if t < shift:
                     # the body moves onto its support pose and takes this contact along (no
                     # kinematic hold); it carries what the balance needs, then hands over its
@@ -336,7 +390,7 @@ class ReferenceGenerator:
                 duration = segment.body[1] - segment.body[0]
                 normal = b.contacts[name].normal
                 # from where the body has brought it (the pose before the final move)
-                start = self._keyframe_pose(segment, segment.keyframes[-2][1]).frames[frame][0]
+                start = self._keyframe_pose(segment, segment.before_body).frames[frame][0]
                 position, rate = swing_path(start, pb, normal, normal, APPROACH_DISTANCE, 0.0,
                                             local, duration)
                 rotation = slerp(ra, rb, local, duration) if kind == "planar" else None

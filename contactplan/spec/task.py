@@ -369,6 +369,12 @@ class EstimatorSpec(Spec):
         description="share of the weight by which forces must cross a switching threshold "
         "before the reference point changes (0: the paper's heuristic exactly)",
     )
+    foot_point: Literal["toe", "center_of_pressure"] = Field(
+        "toe",
+        description="which point of the reference foot is taken as fixed: the toe (the "
+        "paper's), or the foot's centre of pressure from its force/torque sensor, which stays "
+        "on the ground when the foot rolls onto its heel or an edge",
+    )
 
 
 class ControllerSpec(Spec):
@@ -400,7 +406,8 @@ class ConnectivitySpec(Spec):
     kept_contact_tolerance: Positive | None = Field(
         0.03,
         description="a planar contact (foot) kept through a transition (in both phases, not "
-        "swung, released or rotated) may not move more than this between the two poses [m]: "
+        "swung, released or rotated) may not move any sole corner more than this between the two "
+        "poses [m]: "
         "such pairs are not connected, since a loaded foot does not slide; null: no such rule",
     )
 
