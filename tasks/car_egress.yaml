@@ -48,7 +48,8 @@ phases:
         kind: planar
         surface: platform.top
         anchor: r_foot_toe
-        region: {name: platform_toe_area, samples: 10, skip: 1}
+        yaw: -0.15           # toes out a little, as the seated leg puts it; held to phase 4
+        region: {name: platform_toe_area, samples: 20, skip: 1}
       - {point: l_wrist, surface: dash_bar.top, at: [-0.02, 0.29]}   # rear edge of the bar
       - {point: r_wrist, surface: seat_frame.top, at: [0.22, 0.0]}   # front of the bolster
     nominal:
@@ -69,7 +70,8 @@ phases:
         kind: planar
         surface: platform.top
         anchor: r_foot_toe
-        region: {name: platform_toe_area, samples: 10, skip: 1}
+        yaw: -0.15           # toes out a little, as the seated leg puts it; held to phase 4
+        region: {name: platform_toe_area, samples: 20, skip: 1}
     nominal:
       - base: {position: [0.02, 0.0, 1.01], rpy: [0.0, 0.35, 0.0]}   # pelvis rolled forward
         joints: {back_bky: 0.5, l_leg_hpy: -1.61, r_leg_hpy: -1.5, l_arm_shx: -1.3,
@@ -87,7 +89,8 @@ phases:
         kind: planar
         surface: platform.top
         anchor: r_foot_toe
-        region: {name: platform_toe_area, samples: 10, skip: 1}
+        yaw: -0.15           # toes out a little, as the seated leg puts it; held to phase 4
+        region: {name: platform_toe_area, samples: 20, skip: 1}
     nominal:
       - base: {position: [0.06, -0.04, 1.05], rpy: [0.0, 0.25, 0.0]}
         joints: {back_bky: 0.45, l_leg_hpy: -1.6, r_leg_hpy: -1.5, l_leg_kny: 1.7, r_leg_kny: 1.5,
@@ -98,6 +101,10 @@ phases:
         - {point: l_knee, axis: x, max: 0.5, weight: 100.0}     # left knee behind the dash
         - {point: l_elbow, axis: z, min: 1.0, weight: 10.0}     # elbows up, off the seat
         - {point: r_elbow, axis: z, min: 1.0, weight: 10.0}
+        # hip well above the seat and not left of it: moving right from a low hip drags the
+        # right thigh across the seat frame
+        - {point: pelvis_bottom, axis: z, min: 1.0, weight: 1.0e4}
+        - {point: pelvis_bottom, axis: y, max: 0.0, weight: 1.0e4}
       collision: {weight: 1.0e4, margin: 0.05}
   - name: move_right_inside
     contacts:
@@ -107,7 +114,8 @@ phases:
         kind: planar
         surface: platform.top
         anchor: r_foot_toe
-        region: {name: platform_toe_area, samples: 10, skip: 1}
+        yaw: -0.15           # toes out a little, as the seated leg puts it; held to phase 4
+        region: {name: platform_toe_area, samples: 20, skip: 1}
     # the paper also rests both arms on the bar here; on the emulator the hands then jam on
     # the dashboard and push the chest off the bar, so the arms stay free (see docs)
     nominal:
@@ -127,7 +135,8 @@ phases:
         kind: planar
         surface: platform.top
         anchor: r_foot_toe
-        region: {name: platform_toe_area, samples: 10, skip: 1}
+        yaw: -0.15           # toes out a little, as the seated leg puts it; held to phase 4
+        region: {name: platform_toe_area, samples: 20, skip: 1}
     nominal:
       - like: move_right_inside
         base: {position: [0.15, -0.40, 1.15], rpy: [0.0, 0.3, 0.0]}
@@ -183,6 +192,14 @@ transitions:
       - {release: chest, retreat: 0.05, duration: 1.5}
       - {move: pose, duration: 4.0}
     done_when: {force_above: {l_foot: 300.0, r_foot: 300.0}}
+controller:
+  # the paper's heuristic takes the pelvis as the fixed point until the feet carry half the
+  # weight; on our jig the hip slides ~3 cm forward while the right leg swings out, and that
+  # error stays in the estimate for the rest of the run. A foot carrying a tenth of the weight
+  # does not slide, so it is the better reference as soon as it carries that much. Its
+  # centre of pressure, not its toe, is the fixed point: a lightly loaded foot pivots on its
+  # heel, and its toe then moves.
+  estimator: {reference_force_fraction: 0.1, foot_point: center_of_pressure}
 abort: {tracking_error_above: 0.25}   # the body lags a large move by up to ~15 cm
 success:
   final_contacts: {l_foot: platform.top, r_foot: platform.top}

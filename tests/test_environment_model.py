@@ -362,12 +362,16 @@ def test_ranger_frame_and_layout(ranger: Environment) -> None:
 def test_ranger_toe_region_is_on_the_platform_right_of_the_seat(ranger: Environment) -> None:
     region = ranger.regions["platform_toe_area"]
     assert region.surface.name == "platform.top" and region.contains_on_surface()
-    np.testing.assert_allclose(region.size, [0.2, 0.2])
+    np.testing.assert_allclose(region.size, [0.16, 0.12])
     jig_edge = ranger.surfaces["seat_jig.right"].origin[1]
     corners = region.corners()
     lateral = jig_edge - corners[:, 1]
-    # 0.20..0.40 m right of the jig edge: the whole sole lands on the platform
-    assert lateral.min() >= 0.20 - 1e-9 and lateral.max() <= 0.40 + 1e-9
+    # 0.37..0.49 m right of the jig edge: the whole sole lands on the platform, and a left
+    # sole (13 cm wide) fits beside it on the platform, clear of the floor pan's edge
+    assert lateral.min() >= 0.37 - 1e-9 and lateral.max() <= 0.49 + 1e-9
+    platform_edge = ranger.surfaces["platform.top"].point(
+        (0, ranger.surfaces["platform.top"].half_extents[1]))[1]
+    assert corners[:, 1].max() + 0.065 + 0.13 <= platform_edge
     # The region is free space: a toe-sized sphere resting on it touches only the platform.
     uv = np.random.default_rng(8).uniform(region.lower, region.upper, (100, 2))
     centres = region.point(uv) + 0.021 * region.surface.normal

@@ -8,7 +8,7 @@ phases:
   - name: sit
     contacts:
       - {point: pelvis_bottom, surface: seat_jig.top, at: [0.0, 0.0]}
-      - {point: l_foot, surface: floor_pan.top, kind: planar, yaw: 0.0}
+      - {point: l_foot, surface: floor_pan.top, kind: planar, yaw: 0.0, at: [0.03, -0.25]}
       - {point: r_foot, surface: floor_pan.top, kind: planar, yaw: 0.0, at: [0.03, -0.478]}
       - {point: l_wrist, surface: dash_bar.top}
       - {point: r_wrist, surface: seat_frame.top}
@@ -29,7 +29,7 @@ phases:
   - name: right_foot_out
     contacts:
       - {point: pelvis_bottom, surface: seat_jig.top, at: [0.0, 0.0]}
-      - {point: l_foot, surface: floor_pan.top, kind: planar, yaw: 0.0}
+      - {point: l_foot, surface: floor_pan.top, kind: planar, yaw: 0.0, at: [0.03, -0.25]}
       - point: r_foot
         kind: planar
         surface: platform.top
