@@ -49,7 +49,7 @@ phases:
         surface: platform.top
         anchor: r_foot_toe
         yaw: -0.15           # toes out a little, as the seated leg puts it; held to phase 4
-        region: {name: platform_toe_area, samples: 20, skip: 1}
+        region: {name: platform_toe_area, samples: 40, skip: 1}
       - {point: l_wrist, surface: dash_bar.top, at: [-0.02, 0.29]}   # rear edge of the bar
       - {point: r_wrist, surface: seat_frame.top, at: [0.22, 0.0]}   # front of the bolster
     nominal:
@@ -71,7 +71,7 @@ phases:
         surface: platform.top
         anchor: r_foot_toe
         yaw: -0.15           # toes out a little, as the seated leg puts it; held to phase 4
-        region: {name: platform_toe_area, samples: 20, skip: 1}
+        region: {name: platform_toe_area, samples: 40, skip: 1}
     nominal:
       - base: {position: [0.02, 0.0, 1.01], rpy: [0.0, 0.35, 0.0]}   # pelvis rolled forward
         joints: {back_bky: 0.5, l_leg_hpy: -1.61, r_leg_hpy: -1.5, l_arm_shx: -1.3,
@@ -90,7 +90,7 @@ phases:
         surface: platform.top
         anchor: r_foot_toe
         yaw: -0.15           # toes out a little, as the seated leg puts it; held to phase 4
-        region: {name: platform_toe_area, samples: 20, skip: 1}
+        region: {name: platform_toe_area, samples: 40, skip: 1}
     nominal:
       - base: {position: [0.06, -0.04, 1.05], rpy: [0.0, 0.25, 0.0]}
         joints: {back_bky: 0.45, l_leg_hpy: -1.6, r_leg_hpy: -1.5, l_leg_kny: 1.7, r_leg_kny: 1.5,
@@ -115,7 +115,7 @@ phases:
         surface: platform.top
         anchor: r_foot_toe
         yaw: -0.15           # toes out a little, as the seated leg puts it; held to phase 4
-        region: {name: platform_toe_area, samples: 20, skip: 1}
+        region: {name: platform_toe_area, samples: 40, skip: 1}
     # the paper also rests both arms on the bar here; on the emulator the hands then jam on
     # the dashboard and push the chest off the bar, so the arms stay free (see docs)
     nominal:
@@ -136,7 +136,7 @@ phases:
         surface: platform.top
         anchor: r_foot_toe
         yaw: -0.15           # toes out a little, as the seated leg puts it; held to phase 4
-        region: {name: platform_toe_area, samples: 20, skip: 1}
+        region: {name: platform_toe_area, samples: 40, skip: 1}
     nominal:
       - like: move_right_inside
         base: {position: [0.15, -0.40, 1.15], rpy: [0.0, 0.3, 0.0]}
@@ -200,6 +200,7 @@ controller:
   # centre of pressure, not its toe, is the fixed point: a lightly loaded foot pivots on its
   # heel, and its toe then moves.
   estimator: {reference_force_fraction: 0.1, foot_point: center_of_pressure}
+  com_feedback: estimate
 abort: {tracking_error_above: 0.25}   # the body lags a large move by up to ~15 cm
 success:
   final_contacts: {l_foot: platform.top, r_foot: platform.top}

@@ -150,10 +150,15 @@ class OnlinePoseOptimizer:
         self.pelvis_task.target_world = q[:3] + dt * (
             g.pelvis_position.kp * (reference.pelvis - measured_pelvis)
             + g.pelvis_position.kd * (reference.pelvis_velocity - jac[:3] @ v))
-        # CoM
+        # CoM: the model's, or shifted by how far the estimated pelvis is from the model's
+        # (the body moves rigidly with its base to first order), which closes the loop on the
+        # physical CoM with the CoM task's gain instead of the pelvis task's small weight
         com = robot.com()
-        self.com_task.target_world = target(g.com_position, com, reference.com,
-                                            robot.com_jacobian() @ v, reference.com_velocity)
+        measured_com = com + (measured_pelvis - q[:3]) if self.spec.com_feedback == "estimate" \
+            else com
+        self.com_task.target_world = com + dt * (
+            g.com_position.kp * (reference.com - measured_com)
+            + g.com_position.kd * (reference.com_velocity - robot.com_jacobian() @ v))
         # torso orientation: rotate by dt (kp log(R_d R^T) - kd omega)
         gain = g.torso_orientation
         r_now = robot.rotation(self.torso_frame)

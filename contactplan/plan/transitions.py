@@ -101,13 +101,21 @@ def pose_record(ctx: Context, problem: Any, q: np.ndarray, verdict: dict[str, An
 
 def support_pose(ctx: Context, descriptor: CandidateDescriptor, q_start: list[float],
                  moving: list[str]) -> dict[str, Any]:
-    """The pose balanced on the phase's contacts minus `moving`, as a plan record."""
+    """The pose balanced on the phase's contacts minus `moving`, as a plan record.
+
+    The moving contacts stay where they are, unloaded (force box [0, 0]): the body shifts its
+    weight onto the others while they still touch, and only then do they lift. Left free,
+    the optimizer would also move them, to a pose the controller cannot reach while they are
+    still planted (a loaded hip does not slide on its seat).
+    """
     problem = build_problem(ctx, descriptor, {})
     # every contact stays exactly where the chosen pose put it (free ones included): the
     # support pose must be reachable without sliding anything
     problem = dataclasses.replace(problem, contacts=pinned_contacts(ctx, problem.contacts,
                                                                     [np.asarray(q_start)]))
     remaining = [c for c in problem.contacts if c.name not in moving]
+    unloaded = [dataclasses.replace(c, force_min=0.0, force_max=0.0)
+                for c in problem.contacts if c.name in moving]
     points = sum(len(c.force_frames) for c in remaining)
     weight = ctx.robot.mass * 9.81
     margin = min(SUPPORT_MARGIN * weight, 0.5 * weight / max(points, 1))
@@ -116,7 +124,7 @@ def support_pose(ctx: Context, descriptor: CandidateDescriptor, q_start: list[fl
         # planar contacts keep the margin on each corner; point contacts need not push
         floor = margin if c.kind == "planar" else c.force_min
         contacts.append(dataclasses.replace(c, force_min=min(floor, c.force_max)))
-    problem = dataclasses.replace(problem, contacts=contacts,
+    problem = dataclasses.replace(problem, contacts=contacts + unloaded,
                                   candidate_id=f"{problem.candidate_id}/support")
     q0 = np.asarray(q_start)
     problem = dataclasses.replace(problem, q_nominal=q0)
@@ -125,7 +133,8 @@ def support_pose(ctx: Context, descriptor: CandidateDescriptor, q_start: list[fl
     if verdict["violations"]:
         # retry without the margin: a feasible pose on the support's edge beats none
         problem = dataclasses.replace(
-            problem, contacts=[dataclasses.replace(c, force_min=0.0) for c in remaining])
+            problem, contacts=[dataclasses.replace(c, force_min=0.0) for c in remaining]
+            + unloaded)
         result = ctx.optimizer.solve(problem, q0=result.q)
         verdict = judge(ctx, problem, result.q)
     return pose_record(ctx, problem, result.q, verdict, {"without": moving})

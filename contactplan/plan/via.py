@@ -22,7 +22,7 @@ from contactplan.plan.candidates import CandidateDescriptor
 from contactplan.plan.evaluate import Context, build_problem, judge
 from contactplan.plan.transitions import pinned_contacts, pose_record
 
-BLEND_SAMPLES = (0.25, 0.5, 0.75)  # where along a move its straight blend is checked
+BLEND_SAMPLES = tuple(k / 8 for k in range(1, 8))  # where along a move a blend is checked
 REFINE_DEPTH = 2  # a half that still collides gets its own via pose (up to 3 per move)
 MIN_GAIN = 0.005  # m a via pose must add to the clearance to be worth stopping at
 

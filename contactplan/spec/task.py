@@ -387,6 +387,12 @@ class ControllerSpec(Spec):
     )
     estimator: EstimatorSpec = Field(EstimatorSpec(), description="pelvis state estimator")
     settle: NonNegative = Field(1.0, description="settling time before the first phase [s]")
+    com_feedback: Literal["model", "estimate"] = Field(
+        "model",
+        description="model: the CoM task tracks the internal model's CoM; estimate: the model's "
+        "CoM shifted by the estimated pelvis's offset from the model's pelvis, so the CoM task "
+        "(not only the light pelvis task) corrects where the body really is",
+    )
     base_feedback: Literal["tasks", "reset"] = Field(
         "tasks",
         description="tasks: the QP's model integrates its own floating base (Eq. 7) and the "
