@@ -101,10 +101,9 @@ phases:
         - {point: l_knee, axis: x, max: 0.5, weight: 100.0}     # left knee behind the dash
         - {point: l_elbow, axis: z, min: 1.0, weight: 10.0}     # elbows up, off the seat
         - {point: r_elbow, axis: z, min: 1.0, weight: 10.0}
-        # hip well above the seat and not left of it: moving right from a low hip drags the
-        # right thigh across the seat frame
+        # hip well above the seat: moving right from a low hip drags the right thigh across
+        # the seat frame (standing up straight, not already shifting right, measured better)
         - {point: pelvis_bottom, axis: z, min: 1.0, weight: 1.0e4}
-        - {point: pelvis_bottom, axis: y, max: 0.0, weight: 1.0e4}
       collision: {weight: 1.0e4, margin: 0.05}
   - name: move_right_inside
     contacts:
