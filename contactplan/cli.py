@@ -212,7 +212,7 @@ def run(
     ] = None,
 ) -> None:
     """Plan (or reuse the plan), execute on the emulator, log to run.mcap, judge success."""
-    from contactplan.plan.planfile import PlanFileError, read_plan
+    from contactplan.plan.planfile import PlanFileError, read_plan_for
     from contactplan.run import execute
     from contactplan.spec.project import load_task
 
@@ -222,15 +222,10 @@ def run(
     loaded = guarded(lambda: load_task(task))
     if plan_file is not None:
         try:
-            document = read_plan(plan_file)
+            document = read_plan_for(loaded, plan_file)
         except PlanFileError as exc:
             typer.echo(f"error: {exc}", err=True)
             raise typer.Exit(code=2) from None
-        joints = [j.name for j in loaded.urdf.actuated]
-        if sorted(document.get("joint_names", [])) != sorted(joints):
-            typer.echo(f"error: {plan_file}: the plan is for another robot (its joints differ "
-                       f"from {loaded.urdf_path.name})", err=True)
-            raise typer.Exit(code=2)
     else:
         document, _ = guarded(lambda: run_planner(loaded, out, workers, True, False))
     if not as_json:

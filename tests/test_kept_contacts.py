@@ -60,3 +60,4 @@ def test_plan_without_a_connected_sequence_names_the_transition(tmp_path: Path) 
     assert "transition 'stand' -> 'foot_on_step'" in done.stderr
     assert "kept contact (l_foot)" in done.stderr
     assert "Traceback" not in done.stderr
+

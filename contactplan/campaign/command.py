@@ -32,18 +32,13 @@ def trial_faults(
 
 def _read_plan(loaded: LoadedTask, path: Path) -> dict[str, Any]:
     """A given plan.json, checked to be for this robot (exit 2 otherwise, like `run`)."""
-    from contactplan.plan.planfile import PlanFileError, read_plan
+    from contactplan.plan.planfile import PlanFileError, read_plan_for
 
     try:
-        plan = read_plan(path)
+        return read_plan_for(loaded, path)
     except PlanFileError as exc:
         typer.echo(f"error: {exc}", err=True)
         raise typer.Exit(code=2) from None
-    joints = [j.name for j in loaded.urdf.actuated]
-    if sorted(plan.get("joint_names", [])) != sorted(joints):
-        typer.echo(f"error: {path}: the plan is for another robot", err=True)
-        raise typer.Exit(code=2)
-    return plan
 
 
 def _rerun_command(

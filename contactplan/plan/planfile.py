@@ -62,6 +62,16 @@ def read_plan(path: Path) -> dict[str, Any]:
     return document
 
 
+def read_plan_for(loaded: LoadedTask, path: Path) -> dict[str, Any]:
+    """A given plan file, checked to be for this task's robot (same actuated joints)."""
+    document = read_plan(path)
+    joints = [j.name for j in loaded.urdf.actuated]
+    if sorted(document.get("joint_names", [])) != sorted(joints):
+        raise PlanFileError(f"{path}: the plan is for another robot (its joints differ from "
+                            f"{loaded.urdf_path.name})")
+    return document
+
+
 def content_hash(loaded: LoadedTask) -> str:
     """Hash of every input file, the planner's source and version: equal hash, equal plan."""
     digest = hashlib.sha256(__version__.encode())

@@ -62,11 +62,10 @@ def via_pose(ctx: Context, keep: CandidateDescriptor, other: CandidateDescriptor
     """
     problem = build_problem(ctx, keep, {})
     touching = problem.contacts + build_problem(ctx, other, {}).contacts
-    contacts = [c for c in problem.contacts if c.name in shared]
-    problem = dataclasses.replace(problem, contacts=pinned_contacts(ctx, contacts, [qa, qb]),
+    # the shared contacts as the task gives them: each (sub-)move pins them between its ends
+    problem = dataclasses.replace(problem, contacts=[c for c in problem.contacts
+                                                     if c.name in shared],
                                   candidate_id=f"{problem.candidate_id}/{label}")
-    # sub-moves pin the contacts again between their own ends: start from the free ones
-    problem = dataclasses.replace(problem, contacts=contacts)
     clearance_problem = dataclasses.replace(problem, contacts=touching)
     margin = problem.costs.collision_margin if problem.costs.collision_weight > 0 else 0.0
     clearance, pair = blend_clearance(ctx, clearance_problem, qa, qb)
