@@ -51,6 +51,14 @@ def guarded(work: Callable[[], T]) -> T:
         raise typer.Exit(code=3) from None
 
 
+def _output_folder(out: Path) -> None:
+    """Refuse an output path that exists but is not a folder, before any work is done."""
+    if out.exists() and not out.is_dir():
+        typer.echo(f"error: {out}: exists and is not a folder (-o/--out names an output "
+                   "folder)", err=True)
+        raise typer.Exit(code=2)
+
+
 @app.command()
 def check(task: TaskArg) -> None:
     """Validate a task with its robot and environment files; print a short summary."""
@@ -176,6 +184,7 @@ def plan(
     from contactplan.spec.project import load_task
 
     loaded = guarded(lambda: load_task(task))
+    _output_folder(out)
     document, target = guarded(lambda: run_planner(loaded, out, workers, as_json, render))
     summary = plan_summary(document)
     if as_json:
@@ -220,6 +229,7 @@ def run(
         typer.echo("error: --campaign needs --seed (which trial to run)", err=True)
         raise typer.Exit(code=2)
     loaded = guarded(lambda: load_task(task))
+    _output_folder(out)
     if plan_file is not None:
         try:
             document = read_plan_for(loaded, plan_file)
@@ -292,6 +302,7 @@ def campaign(
     from contactplan.spec.project import load_task
 
     loaded = guarded(lambda: load_task(task))
+    _output_folder(out)
     summary = guarded(lambda: campaign_command(
         loaded, task, trials, seed, workers, ray_address, campaign_file, out, keep_logs,
         as_json, max_time, plan_file))

@@ -6,10 +6,14 @@
 # right toe in phases 1-4, w1 = 1e4 and w2 = 1e1, w_d = 0.005 and Table I (the controller
 # defaults), the knee and elbow geometry costs, the hand-force cost. Everything else (nominal
 # poses, cost weights, fixed contact locations, timings) is our choice, commented where it
-# matters. Sample count: the paper used 50; we use 10 per phase to keep `run` quick on two
+# matters. Sample count: the paper used 50; we use 40 per phase (right toe, phases 1-4 and
+# the final stand, where the right foot stays where it landed) to keep `run` quick on two
 # cores (raise `samples` to 50 for the paper's search; the plan is cached either way).
 # From stand_up_inside on, obstacles are kept 5 cm away (collision margin) instead of 1 cm:
 # the executed body deviates from the plan by a few centimetres and the cab roof is low.
+# Ours, not the paper's: a lean_forward phase between its phases 1 and 2, and the final
+# stand keeps the right foot where it is (the left one lands beside it), so the robot never
+# stands on one foot with its chest on the bar.
 #
 # World frame (environments/polaris_ranger.yaml): x forward, y left, z up; the robot sits
 # facing +x and leaves to its right (-y).
@@ -73,11 +77,13 @@ phases:
         yaw: -0.15           # toes out a little, as the seated leg puts it; held to phase 4
         region: {name: platform_toe_area, samples: 40, skip: 1}
     nominal:
-      - base: {position: [0.02, 0.0, 1.01], rpy: [0.0, 0.35, 0.0]}   # pelvis rolled forward
+      - base: {position: [0.02, 0.0, 1.01], rpy: [0.0, 0.1, 0.0]}   # pelvis rolled forward
         joints: {back_bky: 0.5, l_leg_hpy: -1.61, r_leg_hpy: -1.5, l_arm_shx: -1.3,
                  r_arm_shx: 1.3}
     costs:
-      orientation: {l_foot: 5.0, r_foot: 5.0}   # no upright pelvis or torso: lean
+      # the torso leans 0.6 rad over the thighs, as far as the support pose that follows
+      # needs to bring the centre of mass over the feet; the pelvis can hardly tilt on the jig
+      orientation: {utorso: 10.0, l_foot: 5.0, r_foot: 5.0}
       keep_out:
         - {point: l_knee, axis: x, max: 0.5, weight: 100.0}
       collision: {weight: 1.0e4, margin: 0.01}
@@ -96,7 +102,7 @@ phases:
         joints: {back_bky: 0.45, l_leg_hpy: -1.6, r_leg_hpy: -1.5, l_leg_kny: 1.7, r_leg_kny: 1.5,
                  l_leg_aky: -0.3, r_leg_aky: -0.3, r_leg_hpx: -0.35}
     costs:
-      orientation: {pelvis: 5.0, l_foot: 5.0, r_foot: 5.0}
+      orientation: {utorso: 10.0, pelvis: 5.0, l_foot: 5.0, r_foot: 5.0}   # torso square to the bar
       keep_out:                                # the paper's geometry costs
         - {point: l_knee, axis: x, max: 0.5, weight: 100.0}     # left knee behind the dash
         - {point: l_elbow, axis: z, min: 1.0, weight: 10.0}     # elbows up, off the seat
@@ -121,7 +127,7 @@ phases:
       - like: stand_up_inside
         base: {position: [0.15, -0.42, 1.12], rpy: [0.0, 0.3, 0.0]}   # over the right foot
     costs:
-      orientation: {pelvis: 5.0, l_foot: 5.0, r_foot: 5.0}
+      orientation: {utorso: 10.0, pelvis: 5.0, l_foot: 5.0, r_foot: 5.0}   # torso square to the bar
       contact_force: {l_foot: 1.0e-4}   # unload the left foot: it lifts next
       collision: {weight: 1.0e4, margin: 0.05}
   - name: left_foot_out
@@ -140,12 +146,17 @@ phases:
       - like: move_right_inside
         base: {position: [0.15, -0.40, 1.15], rpy: [0.0, 0.3, 0.0]}
     costs:
-      orientation: {pelvis: 5.0, l_foot: 5.0, r_foot: 5.0}
+      orientation: {utorso: 10.0, pelvis: 5.0, l_foot: 5.0, r_foot: 5.0}   # torso square to the bar
       collision: {weight: 1.0e4, margin: 0.05}
   - name: stand_up
     contacts:
       - {point: l_foot, surface: platform.top, kind: planar, yaw: 0.0, at: [-0.03, 0.22]}
-      - {point: r_foot, surface: platform.top, kind: planar, yaw: 0.0}
+      - point: r_foot        # stays where it landed in phase 1: the feet are side by side
+        kind: planar
+        surface: platform.top
+        anchor: r_foot_toe
+        yaw: -0.15
+        region: {name: platform_toe_area, samples: 40, skip: 1}
     nominal:
       - base: {position: [0.18, -0.55, 1.3]}
         joints: {l_leg_hpy: -0.3, r_leg_hpy: -0.3, l_leg_kny: 0.6, r_leg_kny: 0.6,
@@ -172,11 +183,14 @@ transitions:
     motions:
       - {release: pelvis_bottom, retreat: 0.03, duration: 0.5}
       - {move: pose, duration: 6.0}
-    done_when: {force_above: {l_foot: 80.0, r_foot: 80.0}, tracking_error_below: 0.15}
+    # standing inside, the body is over the left foot (the right one, outside, carries a
+    # tenth of the weight until the body moves over it): the left foot carries it, the hip
+    # is off the seat
+    done_when: {force_above: {l_foot: 300.0}, tracking_error_below: 0.15}
   - from: stand_up_inside
     to: move_right_inside
     motions:                                   # slide the chest right along the bar
-      - {move: pose, duration: 4.0}
+      - {move: pose, duration: 8.0}   # slowly: the body lags a fast sideways move by 20 cm
     done_when: {tracking_error_below: 0.15}
   - from: move_right_inside
     to: left_foot_out
@@ -186,10 +200,9 @@ transitions:
     done_when: {force_above: {l_foot: 100.0}, tracking_error_below: 0.15}
   - from: left_foot_out
     to: stand_up
-    motions:                                   # right foot beside the left, chest off, stand
-      - {swing: r_foot, clearance: 0.06, duration: 3.0, touchdown: soft}
+    motions:                                   # chest off the bar, stand up on both feet
       - {release: chest, retreat: 0.05, duration: 1.5}
-      - {move: pose, duration: 4.0}
+      - {move: pose, duration: 5.0}
     done_when: {force_above: {l_foot: 300.0, r_foot: 300.0}}
 controller:
   # the paper's heuristic takes the pelvis as the fixed point until the feet carry half the
@@ -200,7 +213,9 @@ controller:
   # heel, and its toe then moves.
   estimator: {reference_force_fraction: 0.1, foot_point: center_of_pressure}
   com_feedback: estimate
-abort: {tracking_error_above: 0.25}   # the body lags a large move by up to ~15 cm
+# the body lags a large move by up to ~15 cm; crouched over the bar, the plan itself tilts
+# the pelvis by up to ~0.65 rad (moving right), so a fall is a tilt well beyond that
+abort: {tracking_error_above: 0.25, tilt_above: 0.9}
 success:
   final_contacts: {l_foot: platform.top, r_foot: platform.top}
   only_final_contacts: true

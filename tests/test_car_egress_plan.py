@@ -122,3 +122,29 @@ def test_via_poses_keep_the_body_clearer_of_the_vehicle(loaded: LoadedTask, plan
         assert max(gains) > 0.005  # and better somewhere (by what a via must add)
     finally:
         p.disconnect(cid)
+
+
+def test_the_torso_rests_on_the_bar_without_sinking_into_it(loaded: LoadedTask,
+                                                            plan: dict) -> None:
+    """A point contact lets only the body around the point touch its surface: PyBullet's
+    torso box, not the planner's spheres, stays out of the bar the chest leans on (a torso
+    turned on the chest point sank its edge 4-7 cm into the bar before)."""
+    cid = p.connect(p.DIRECT)
+    try:
+        bodies = build_environment(cid, loaded.environment)
+        robot = RobotBody.load(cid, loaded.urdf_path)
+        bar = next(b for b, name in bodies.items() if name == "dash_bar")
+        torso = next(j for j in range(p.getNumJoints(robot.body, physicsClientId=cid))
+                     if p.getJointInfo(robot.body, j, physicsClientId=cid)[12] == b"utorso")
+        leaning = [r for r in _chosen(plan) + transition_records(plan)
+                   if r["feasible"] and any(c["contact"] == "chest" for c in r["contacts"])]
+        assert len(leaning) >= 3
+        for record in leaning:
+            q = np.array(record["q"])
+            q[3:7] /= np.linalg.norm(q[3:7])
+            robot.place(q)
+            points = p.getClosestPoints(robot.body, bar, 0.1, linkIndexA=torso,
+                                        physicsClientId=cid)
+            assert min(pt[8] for pt in points) > -0.015, record["id"]
+    finally:
+        p.disconnect(cid)

@@ -24,3 +24,41 @@ def test_a_plan_for_another_robot_is_refused_by_run_and_campaign(tmp_path: Path)
         assert done.returncode == 2, (command, done.stderr)
         assert "the plan is for another robot" in done.stderr
         assert "Traceback" not in done.stderr
+
+
+def test_a_failed_or_foreign_plan_is_refused_before_running(tmp_path: Path) -> None:
+    """A plan whose planning failed (no sequence) or made for other phases: exit 2, one
+    line naming the problem, no traceback."""
+    from contactplan.spec.project import load_task
+
+    loaded = load_task(DATA / "seated_foot_out.yaml")
+    joints = [j.name for j in loaded.urdf.actuated]
+    cases = {
+        "no pose sequence": {"format": PLAN_FORMAT, "joint_names": joints, "sequence": []},
+        "does not match the task's phases": {
+            "format": PLAN_FORMAT, "joint_names": joints, "sequence": ["elsewhere/0"]},
+    }
+    for message, document in cases.items():
+        plan = tmp_path / "plan.json"
+        plan.write_text(json.dumps(document))
+        done = subprocess.run(
+            [sys.executable, "-c", "from contactplan.cli import app; app()", "run",
+             str(DATA / "seated_foot_out.yaml"), "--plan", str(plan), "-o", str(tmp_path / "o")],
+            capture_output=True, text=True, timeout=120)
+        assert done.returncode == 2, done.stderr
+        assert message in done.stderr
+        assert "Traceback" not in done.stderr
+
+
+def test_an_output_path_that_is_a_file_is_refused(tmp_path: Path) -> None:
+    """`-o FILE` for plan, run and campaign: exit 2 with one line, nothing planned."""
+    taken = tmp_path / "taken"
+    taken.write_text("not a folder")
+    for command in (["plan"], ["run"], ["campaign", "--trials", "1"]):
+        done = subprocess.run(
+            [sys.executable, "-c", "from contactplan.cli import app; app()", *command,
+             str(DATA / "seated_foot_out.yaml"), "-o", str(taken)],
+            capture_output=True, text=True, timeout=120)
+        assert done.returncode == 2, (command, done.stderr)
+        assert "exists and is not a folder" in done.stderr
+        assert "Traceback" not in done.stderr

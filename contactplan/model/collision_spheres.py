@@ -159,3 +159,20 @@ def sphere_jacobians_reference(robot: RobotModel, spheres: SphereSet, positions:
         r = positions[k] - robot.data.oMi[j].translation
         out[n] = jac[:3] - pin.skew(r) @ jac[3:]
     return out
+
+
+def spheres_near_frame(robot: RobotModel, spheres: SphereSet, frame: str, reach: float
+                       ) -> np.ndarray:
+    """Which spheres come within `reach` of `frame` (surface to frame origin), at the neutral
+    configuration: the part of the body around a point contact that may touch its surface.
+
+    On the contact's own link the answer holds in every configuration; on a neighbouring
+    link it is the neutral pose's, which is what a mask fixed for a whole solve needs.
+    """
+    model = robot.model
+    data = model.createData()
+    pin.framesForwardKinematics(model, data, robot.neutral())
+    origin = data.oMf[model.getFrameId(frame)].translation
+    centres = np.array([data.oMi[int(j)].act(c) for j, c in
+                        zip(spheres.joint, spheres.center, strict=True)])
+    return np.linalg.norm(centres - origin, axis=1) - spheres.radius < reach

@@ -69,6 +69,14 @@ def read_plan_for(loaded: LoadedTask, path: Path) -> dict[str, Any]:
     if sorted(document.get("joint_names", [])) != sorted(joints):
         raise PlanFileError(f"{path}: the plan is for another robot (its joints differ from "
                             f"{loaded.urdf_path.name})")
+    phases = [p.name for p in loaded.task.phases]
+    sequence = document.get("sequence") or []
+    if not sequence:
+        raise PlanFileError(f"{path}: the plan has no pose sequence (its planning failed; "
+                            "`contactplan plan` says why)")
+    if [str(node).split("/")[0] for node in sequence] != phases:
+        raise PlanFileError(f"{path}: the plan's sequence does not match the task's phases "
+                            f"({', '.join(phases)})")
     return document
 
 

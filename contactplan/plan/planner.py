@@ -34,6 +34,7 @@ from contactplan.plan.graph import (
 )
 from contactplan.plan.graph import value_iteration as run_value_iteration
 from contactplan.plan.kept import disconnect_slides, kept_contacts, kept_corners
+from contactplan.plan.paths import PathChecker, lazy_best_sequence
 from contactplan.plan.planfile import PLAN_FORMAT, display_path
 from contactplan.plan.transitions import moving_points, support_in_worker, support_pose
 from contactplan.plan.via import via_pose
@@ -162,7 +163,9 @@ def plan_task(loaded: LoadedTask, workers: int | None = None,
         document["planning_time"] = time.perf_counter() - started
         raise InfeasiblePlanError(reports, document, unsupported)
     try:
-        sequence, total, sweeps = best_pose_sequence(loaded, by_phase)
+        by_id = {f"{loaded.task.phases[d.phase].name}/{d.index}": d for d in descriptors}
+        checker = PathChecker(ctx, by_id, supports)
+        sequence, total, sweeps = best_pose_sequence(loaded, by_phase, checker)
     except InfeasibleSequenceError:
         document["planning_time"] = time.perf_counter() - started
         raise InfeasiblePlanError(reports, document, disconnection(loaded, by_phase)) from None
@@ -171,6 +174,8 @@ def plan_task(loaded: LoadedTask, workers: int | None = None,
     document["sequence"] = sequence
     document["total_cost"] = total
     document["value_iteration_sweeps"] = sweeps
+    document["path_checks"] = {"searches": checker.searches, "moves_checked": len(checker.checked),
+                               "moves_colliding": sum(v > 0 for v in checker.checked.values())}
     document["planning_time"] = time.perf_counter() - started
     return document, reports
 
@@ -293,9 +298,12 @@ def disconnection(loaded: LoadedTask, by_phase: list[list[dict[str, Any]]]) -> s
             "(`samples`) so that one location works in every phase")
 
 
-def best_pose_sequence(loaded: LoadedTask, by_phase: list[list[dict[str, Any]]]
-                       ) -> tuple[list[str], float, int]:
-    """Value iteration over the layered pose graph of the feasible candidates."""
+def best_pose_sequence(loaded: LoadedTask, by_phase: list[list[dict[str, Any]]],
+                       checker: PathChecker | None = None) -> tuple[list[str], float, int]:
+    """Value iteration over the layered pose graph of the feasible candidates; with a
+    `checker`, the moves between consecutive poses are checked for collisions lazily and
+    colliding ones penalised (plan/paths.py). Returns the sequence, its total cost
+    (penalties included) and the value-iteration sweeps of the last search."""
     layers = [[r for r in records if r["feasible"] and r.get("support_feasible", True)]
               for records in by_phase]
     w1 = loaded.task.connectivity.contact_weight
@@ -316,9 +324,22 @@ def best_pose_sequence(loaded: LoadedTask, by_phase: list[list[dict[str, Any]]]
             kb = np.array([kept_corners(r, kept) for r in b]).reshape(len(b), -1, 3)
             cost = disconnect_slides(cost, ka, kb, tolerance)
         matrices.append(cost)
-    # the cost arrays alone: a networkx graph of the same (pose_graph) is only for inspection
-    costs = pose_layers([[NodeData(r["id"], r["pose_cost"]) for r in layer]
-                         for layer in layers], matrices)
-    _, _, sweeps = run_value_iteration(costs)
-    sequence, total = best_sequence(costs)
-    return [str(s) for s in sequence], float(total), int(sweeps)
+    index = [{r["id"]: i for i, r in enumerate(layer)} for layer in layers]
+
+    def search(penalties: dict[tuple[int, int, int], float]
+               ) -> tuple[list[tuple[int, int]], tuple[list[str], float, int]]:
+        edges = [m.copy() for m in matrices]
+        for (k, i, j), extra in penalties.items():
+            edges[k][i, j] += extra
+        # the cost arrays alone: a networkx graph of the same (pose_graph) is for inspection
+        costs = pose_layers([[NodeData(r["id"], r["pose_cost"]) for r in layer]
+                             for layer in layers], edges)
+        _, _, sweeps = run_value_iteration(costs)
+        sequence, total = best_sequence(costs)
+        path = [(k, index[k][str(n)]) for k, n in enumerate(sequence)]
+        return path, ([str(n) for n in sequence], float(total), int(sweeps))
+
+    if checker is None:
+        return search({})[1]
+    (sequence, total, sweeps), checker.searches = lazy_best_sequence(search, layers, checker)
+    return sequence, total, sweeps

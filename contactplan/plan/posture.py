@@ -18,7 +18,12 @@ import numpy as np
 import pinocchio as pin
 import placo
 
-from contactplan.model.collision_spheres import SphereSet, sphere_jacobians, sphere_positions
+from contactplan.model.collision_spheres import (
+    SphereSet,
+    sphere_jacobians,
+    sphere_positions,
+    spheres_near_frame,
+)
 from contactplan.model.environment import Environment
 from contactplan.model.robot import RobotModel
 from contactplan.plan.problem import ContactTarget, PoseProblem
@@ -248,6 +253,7 @@ class _Rows:
 
 
 HARD_WEIGHT = 1e4  # weight of the equalities when a QP is retried with them soft
+POINT_CONTACT_REACH = 0.06  # m around a point contact where its link may touch the surface
 
 
 class PostureOptimizer:
@@ -262,6 +268,7 @@ class PostureOptimizer:
         self.weight = robot.mass * GRAVITY
         self._scale = 1.0
         self._setup: _Setup | None = None
+        self._around_cache: dict[str, np.ndarray] = {}
 
     def _setup_for(self, problem: PoseProblem) -> _Setup:
         """The rows shared by the QPs of one solve (rebuilt for every solve)."""
@@ -456,18 +463,33 @@ class PostureOptimizer:
         return self._near(problem, sphere_positions(self.robot, self.spheres), margin)
 
     def _exclusions(self, problem: PoseProblem) -> list[set[str]]:
-        """Each sphere ignores the bodies its own joint (or a neighbour) is in contact with."""
+        """Each sphere ignores the bodies its own joint (or a neighbour) is in contact with.
+
+        For a point contact only the spheres around the point do (within POINT_CONTACT_REACH
+        of it): a chest resting on a bar may touch it, the torso's edges a hand's width away
+        may not sink into it. A planar contact's whole link (the foot) may touch its surface.
+        """
         assert self.spheres is not None
         model = self.robot.model
-        touching: dict[int, set[str]] = {}
+        touching: list[set[str]] = [set() for _ in self.spheres.joint]
         for c in problem.contacts:
             joint = self.robot.parent_joint(c.frame)
-            body = c.surface.body
-            for j in {joint, int(model.parents[joint])} | {
+            near = {joint, int(model.parents[joint])} | {
                 i for i in range(model.njoints) if model.parents[i] == joint
-            }:
-                touching.setdefault(j, set()).add(body)
-        return [touching.get(int(j), set()) for j in self.spheres.joint]
+            }
+            around = self._around(c.frame) if c.kind == "point" else None
+            for k, j in enumerate(self.spheres.joint):
+                if int(j) in near and (around is None or around[k]):
+                    touching[k].add(c.surface.body)
+        return touching
+
+    def _around(self, frame: str) -> np.ndarray:
+        """Spheres within POINT_CONTACT_REACH of a point-contact frame (cached per frame)."""
+        assert self.spheres is not None
+        if frame not in self._around_cache:
+            self._around_cache[frame] = spheres_near_frame(self.robot, self.spheres, frame,
+                                                           POINT_CONTACT_REACH)
+        return self._around_cache[frame]
 
     def worst_penetration(self, problem: PoseProblem) -> tuple[float, str | None]:
         """Smallest signed distance [m] of any robot sphere to a body it must not touch."""

@@ -73,8 +73,8 @@ def via_pose(ctx: Context, keep: CandidateDescriptor, other: CandidateDescriptor
                              "pose": None, "poses": []}
     if clearance >= 0.5 * margin:
         return entry
-    found = _refine(ctx, problem, clearance_problem, qa, qb, clearance, 0.0, 1.0,
-                    0.5 * margin, REFINE_DEPTH, label)
+    found, _ = _refine(ctx, problem, clearance_problem, qa, qb, clearance, 0.0, 1.0,
+                       0.5 * margin, REFINE_DEPTH, label)
     entry["pose"] = next(r for at, r in found if at == 0.5)
     entry["poses"] = [{"at": at, "pose": r} for at, r in found]
     feasible = [r for _, r in found if r["feasible"]]
@@ -87,11 +87,14 @@ def via_pose(ctx: Context, keep: CandidateDescriptor, other: CandidateDescriptor
 
 def _refine(ctx: Context, problem: Any, clearance_problem: Any, qa: np.ndarray, qb: np.ndarray,
             clearance: float, s0: float, s1: float, enough: float, depth: int, label: str
-            ) -> list[tuple[float, dict[str, Any]]]:
-    """Via poses of the move qa -> qb (the part s0..s1 of the whole move), in order: one half
-    way, then, where a half still collides, one half way along that half (down to `depth`).
-    Each record is kept only if moving through it is clearer than the straight blend (by at
-    least MIN_GAIN: the body stops at every via pose)."""
+            ) -> tuple[list[tuple[float, dict[str, Any]]], float]:
+    """Via poses of the move qa -> qb (the part s0..s1 of the whole move), in order, and the
+    clearance of the path through them: one half way, then, where a half still collides, one
+    half way along that half (down to `depth`). A via pose is judged by the whole path it
+    starts (its halves refined first: a thigh lifted over an edge needs a waypoint on each
+    side), and kept only if that path is clearer than the straight blend by at least
+    MIN_GAIN (the body stops at every via pose). Records carry `_clearance`, the clearance
+    of the path through them."""
     middle = blend(qa, qb, 0.5)
     at = 0.5 * (s0 + s1)
     pinned = pinned_contacts(ctx, problem.contacts, [qa, qb])
@@ -101,23 +104,30 @@ def _refine(ctx: Context, problem: Any, clearance_problem: Any, qa: np.ndarray, 
     verdict = judge(ctx, sub, result.q)
     record = pose_record(ctx, sub, result.q, verdict, {"between": label, "at": at})
     if not record["feasible"]:
-        return [(at, record)]
-    first, _ = blend_clearance(ctx, clearance_problem, qa, result.q)
-    second, _ = blend_clearance(ctx, clearance_problem, result.q, qb)
-    record["_clearance"] = min(first, second)
-    if record["_clearance"] < clearance + MIN_GAIN:
+        return [(at, record)], clearance
+    q_mid = result.q
+    first, _ = blend_clearance(ctx, clearance_problem, qa, q_mid)
+    second, _ = blend_clearance(ctx, clearance_problem, q_mid, qb)
+    before: list[tuple[float, dict[str, Any]]] = []
+    after: list[tuple[float, dict[str, Any]]] = []
+    if depth > 1 and first < enough:
+        found, through = _refine(ctx, problem, clearance_problem, qa, q_mid, first, s0, at,
+                                 enough, depth - 1, label)
+        kept = [x for x in found if x[1]["feasible"]]
+        if kept:
+            before, first = kept, through
+    if depth > 1 and second < enough:
+        found, through = _refine(ctx, problem, clearance_problem, q_mid, qb, second, at, s1,
+                                 enough, depth - 1, label)
+        kept = [x for x in found if x[1]["feasible"]]
+        if kept:
+            after, second = kept, through
+    path = min(first, second)
+    record["_clearance"] = path
+    if path < clearance + MIN_GAIN:
         record["feasible"] = False
         record["violations"] = record["violations"] + [
-            f"collision: moving through this pose is not clearer ({record['_clearance']:.3f} m)"
+            f"collision: moving through this pose is not clearer ({path:.3f} m)"
             f" than the straight blend ({clearance:.3f} m) by {MIN_GAIN} m"]
-        return [(at, record)]
-    out: list[tuple[float, dict[str, Any]]] = []
-    q_mid = result.q
-    if depth > 1 and first < enough:
-        out += [x for x in _refine(ctx, problem, clearance_problem, qa, q_mid, first, s0, at,
-                                   enough, depth - 1, label) if x[1]["feasible"]]
-    out.append((at, record))
-    if depth > 1 and second < enough:
-        out += [x for x in _refine(ctx, problem, clearance_problem, q_mid, qb, second, at, s1,
-                                   enough, depth - 1, label) if x[1]["feasible"]]
-    return out
+        return [(at, record)], clearance
+    return before + [(at, record)] + after, path

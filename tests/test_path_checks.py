@@ -1,0 +1,97 @@
+"""Lazy collision checks of the moves in the pose-sequence search (plan/paths.py)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import networkx as nx
+import numpy as np
+
+from contactplan.model.collision_spheres import (
+    robot_spheres,
+    sphere_positions,
+    spheres_near_frame,
+)
+from contactplan.model.robot import RobotModel
+from contactplan.plan.graph import NodeData, best_sequence, pose_layers
+from contactplan.plan.paths import lazy_best_sequence
+from contactplan.spec.project import load_task
+
+TASK = Path(__file__).resolve().parents[1] / "tasks" / "car_egress.yaml"
+
+
+class TablePenalty:
+    """A checker whose move penalties come from a hidden table; counts what it is asked."""
+
+    def __init__(self, table: dict[tuple[str, str], float]) -> None:
+        self.table = table
+        self.asked: list[tuple[str, str]] = []
+
+    def penalty(self, a: dict, b: dict) -> float:
+        self.asked.append((a["id"], b["id"]))
+        return self.table[(a["id"], b["id"])]
+
+
+def _random_problem(rng: np.random.Generator, sizes: list[int]):
+    layers = [[{"id": f"{k}/{i}", "cost": float(rng.uniform(0, 5))} for i in range(n)]
+              for k, n in enumerate(sizes)]
+    edges = [rng.uniform(0, 3, (len(a), len(b))) for a, b in zip(layers, layers[1:],
+                                                                strict=False)]
+    # about a third of the moves collide, some badly
+    table = {(a["id"], b["id"]): float(rng.choice([0.0, 0.0, rng.uniform(0, 20)]))
+             for k in range(len(edges)) for a in layers[k] for b in layers[k + 1]}
+    return layers, edges, table
+
+
+def _oracle(layers, edges, table) -> float:
+    """Shortest path through the fully penalised layered graph, by networkx."""
+    g = nx.DiGraph()
+    for node in layers[0]:
+        g.add_edge("start", node["id"], weight=0.0)
+    for k, m in enumerate(edges):
+        for i, a in enumerate(layers[k]):
+            for j, b in enumerate(layers[k + 1]):
+                g.add_edge(a["id"], b["id"], weight=a["cost"] + m[i, j]
+                           + table[(a["id"], b["id"])])
+    for node in layers[-1]:
+        g.add_edge(node["id"], "end", weight=node["cost"])
+    return nx.shortest_path_length(g, "start", "end", weight="weight")
+
+
+def test_the_lazy_search_finds_the_optimum_of_the_fully_penalised_graph() -> None:
+    rng = np.random.default_rng(7)
+    for _ in range(20):
+        sizes = [int(rng.integers(1, 4))] + [int(rng.integers(3, 9)) for _ in range(4)]
+        layers, edges, table = _random_problem(rng, sizes)
+        checker = TablePenalty(table)
+        index = [{n["id"]: i for i, n in enumerate(layer)} for layer in layers]
+
+        def search(penalties, layers=layers, edges=edges, index=index):
+            m = [e.copy() for e in edges]
+            for (k, i, j), extra in penalties.items():
+                m[k][i, j] += extra
+            costs = pose_layers([[NodeData(n["id"], n["cost"]) for n in layer]
+                                 for layer in layers], m)
+            sequence, total = best_sequence(costs)
+            return [(k, index[k][n]) for k, n in enumerate(sequence)], total
+
+        total, searches = lazy_best_sequence(search, layers, checker)
+        assert np.isclose(total, _oracle(layers, edges, table))
+        assert searches >= 1
+        assert len(set(checker.asked)) == len(checker.asked)  # each move checked once
+        assert len(checker.asked) < len(table)  # and far from all of them
+
+
+def test_only_the_body_around_a_point_contact_may_touch_its_surface() -> None:
+    loaded = load_task(TASK)
+    robot = RobotModel(loaded.urdf_path, loaded.robot)
+    spheres = robot_spheres(robot)
+    near = spheres_near_frame(robot, spheres, robot.frame_of("chest"), 0.06)
+    on_torso = np.array([link == "utorso" for link in spheres.link])
+    assert near.any() and np.all(on_torso[near])  # the chest plate's spheres only
+    assert near.sum() < 0.2 * on_torso.sum()  # not the torso's edges
+    # the criterion, recomputed: sphere surface within reach of the chest at the neutral pose
+    robot.update(robot.neutral())
+    chest = robot.position(robot.frame_of("chest"))
+    gap = np.linalg.norm(sphere_positions(robot, spheres) - chest, axis=1) - spheres.radius
+    assert np.array_equal(near, gap < 0.06)
