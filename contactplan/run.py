@@ -20,6 +20,7 @@ from contactplan.control.reference import planned_poses, planned_vias
 from contactplan.emulator.emulator import Emulator, Truth
 from contactplan.emulator.faults import Faults
 from contactplan.log.writer import RunLogger
+from contactplan.model.environment import Environment
 from contactplan.model.robot import RobotModel
 from contactplan.spec.project import LoadedTask
 
@@ -186,7 +187,7 @@ def execute(loaded: LoadedTask, plan: dict[str, Any], out_dir: Path, *, gui: boo
             logger.metadata("faults", {"json": json.dumps(faults.as_dict())})
         recorder = _Recorder(logger, emulator, robot.joint_names, robot.effort)
         executor = Executor(robot, loaded.task, poses, supports, emulator, inputs, recorder,
-                            profile, vias)
+                            profile, vias, Environment.from_spec(loaded.environment))
         result = executor.run(max_time)
         wall = time.perf_counter() - started
         truth = emulator.truth()

@@ -25,6 +25,7 @@ from contactplan.control.reference import (
 )
 from contactplan.control.servo import Servo
 from contactplan.control.static_torques import StaticTorques
+from contactplan.model.environment import Environment
 from contactplan.model.robot import RobotModel, rotation_from_quat
 from contactplan.spec.task import SwingMotion, TaskSpec
 
@@ -66,7 +67,8 @@ class Executor:
                  inputs: OperatorInputs | None = None,
                  observer: Callable[[TickRecord], None] | None = None,
                  profile: bool = False,
-                 vias: list[dict[str, PlannedPose]] | None = None) -> None:
+                 vias: list[dict[str, PlannedPose]] | None = None,
+                 environment: Environment | None = None) -> None:
         self.robot = robot
         self.task = task
         self.poses = poses
@@ -76,7 +78,7 @@ class Executor:
         self.segments[0].duration += task.controller.settle
         self.fsm = PhaseStateMachine(task, self.segments)
         self.reference = ReferenceGenerator(robot, poses, supports, task, vias)
-        self.qp = OnlinePoseOptimizer(robot, task.controller)
+        self.qp = OnlinePoseOptimizer(robot, task.controller, environment)
         # the estimator and the static torques use their own model data (separate pinocchio
         # Data objects), so the QP's kinematics are never clobbered mid-tick
         self.estimator = PelvisEstimator(RobotModel(robot.urdf_path, robot.spec),
@@ -89,6 +91,7 @@ class Executor:
         self.feet = set(robot.spec.feet)
         self.observer = observer
         self.profile = profile
+        self._touching_cache: dict[int, frozenset[tuple[str, str, str]]] = {}
         self.timings: dict[str, list[float]] = {"qp": [], "estimator": [], "servo": [],
                                                  "hardware": [], "tick": []}
 
@@ -164,7 +167,8 @@ class Executor:
             theta_d, thetadot_d = self.qp.step(
                 reference, estimate.position, estimate.orientation, estimate.velocity,
                 sensors.imu_angular_velocity,
-                {c.frame for c in support} | self.reference.planted)
+                {c.frame for c in support} | self.reference.planted,
+                self._touching(self.fsm.segment.phase))
             t2 = time.perf_counter()
             tau_d = self.statics.update(self.qp.q, support, reference.torques,
                                         self.reference.unload)
@@ -209,6 +213,17 @@ class Executor:
         return ExecutionResult(self.fsm.finished, self.fsm.aborted, self.fsm.entered,
                                self.fsm.events, sensors.time, time.perf_counter() - started,
                                self.timings, errors)
+
+    def _touching(self, phase: int) -> frozenset[tuple[str, str, str]]:
+        """Contacts the collision avoidance lets touch: those of both ends of the current
+        segment (a foot landing, a wrist leaving), each force point on its surface's body."""
+        if phase not in self._touching_cache:
+            ends = (self.poses[phase], self.poses[min(phase + 1, len(self.poses) - 1)])
+            self._touching_cache[phase] = frozenset(
+                (point["frame"], contact.kind, point["surface"].split(".")[0])
+                for pose in ends for contact in pose.contacts.values()
+                for point in contact.points)
+        return self._touching_cache[phase]
 
     def _foot_frame(self, foot: str) -> str:
         assert self.robot.spec is not None

@@ -18,6 +18,8 @@ import numpy as np
 import pinocchio as pin
 import placo
 
+from contactplan.control.avoidance import CollisionAvoidance, Contact
+from contactplan.model.environment import Environment
 from contactplan.model.robot import RobotModel, rotation_from_quat
 from contactplan.spec.task import ControllerSpec, TaskGainSpec
 
@@ -50,7 +52,8 @@ class Reference:
 class OnlinePoseOptimizer:
     """The 1 kHz QP of the controller, on the robot's PlaCo wrapper."""
 
-    def __init__(self, robot: RobotModel, spec: ControllerSpec) -> None:
+    def __init__(self, robot: RobotModel, spec: ControllerSpec,
+                 environment: Environment | None = None) -> None:
         self.robot = robot
         self.spec = spec
         self.dt = spec.dt
@@ -78,6 +81,10 @@ class OnlinePoseOptimizer:
         self.q = robot.neutral()
         self.qdot = np.zeros(robot.nv)
         self.fallbacks = 0
+        self.avoidance = (CollisionAvoidance(robot, environment, spec.avoid_collisions,
+                                             self.solver)
+                          if spec.avoid_collisions is not None and environment is not None
+                          else None)
 
     def reset(self, q: np.ndarray) -> None:
         self.q = q.copy()
@@ -108,13 +115,15 @@ class OnlinePoseOptimizer:
     def step(self, reference: Reference, base_position: np.ndarray,
              base_orientation_xyzw: np.ndarray, base_velocity: np.ndarray,
              base_angular_velocity_local: np.ndarray,
-             support: set[str] = frozenset()) -> tuple[np.ndarray, np.ndarray]:
+             support: set[str] = frozenset(),
+             touching: frozenset[Contact] = frozenset()) -> tuple[np.ndarray, np.ndarray]:
         """One tick: returns the desired joint positions and velocities (theta_d, thetadot_d).
 
         Points whose frames are in `support` carry the robot: their tasks become equality
         constraints, so the base can only move by joint motions that keep them in place (a
         weighted stance foot would let a swing-foot task drag the body). If that QP is
         infeasible (e.g. against a joint limit) the tick falls back to all-soft tasks.
+        `touching`: the contacts (frame, kind, body) the collision avoidance lets touch.
         """
         dt = self.dt
         q = self.q
@@ -187,6 +196,8 @@ class OnlinePoseOptimizer:
                     orientation.configure(frame + "_orientation", priority, gain.weight)
                 else:
                     orientation.configure(frame + "_orientation", "soft", 0.0)
+        if self.avoidance is not None:
+            self.avoidance.update(measured_pelvis - q[:3], touching, dt)
         try:
             self.solver.solve(True)
         except RuntimeError:

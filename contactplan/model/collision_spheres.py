@@ -7,6 +7,7 @@ its distance to an environment primitive is smooth, which a Gauss-Newton cost ne
 
 from __future__ import annotations
 
+from collections.abc import Iterable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -176,3 +177,36 @@ def spheres_near_frame(robot: RobotModel, spheres: SphereSet, frame: str, reach:
     centres = np.array([data.oMi[int(j)].act(c) for j, c in
                         zip(spheres.joint, spheres.center, strict=True)])
     return np.linalg.norm(centres - origin, axis=1) - spheres.radius < reach
+
+
+POINT_CONTACT_REACH = 0.06  # m around a point contact where its link may touch the surface
+
+
+def touching_bodies(robot: RobotModel, spheres: SphereSet,
+                    contacts: Iterable[tuple[str, str, str]],
+                    cache: dict[str, np.ndarray] | None = None) -> list[set[str]]:
+    """Per sphere, the environment bodies it may touch: those of the contacts (frame, kind
+    "point" or "planar", body) made by its own joint's link or a neighbour's.
+
+    For a point contact only the spheres around the point may (within POINT_CONTACT_REACH
+    of it): a chest resting on a bar may touch it, the torso's edges a hand's width away
+    may not sink into it. A planar contact's whole link (the foot) may touch its surface.
+    `cache` keeps the spheres-near-frame masks between calls.
+    """
+    model = robot.model
+    cache = {} if cache is None else cache
+    touching: list[set[str]] = [set() for _ in spheres.joint]
+    for frame, kind, body in contacts:
+        joint = robot.parent_joint(frame)
+        near = {joint, int(model.parents[joint])} | {
+            i for i in range(model.njoints) if model.parents[i] == joint
+        }
+        around = None
+        if kind == "point":
+            if frame not in cache:
+                cache[frame] = spheres_near_frame(robot, spheres, frame, POINT_CONTACT_REACH)
+            around = cache[frame]
+        for k, j in enumerate(spheres.joint):
+            if int(j) in near and (around is None or around[k]):
+                touching[k].add(body)
+    return touching

@@ -22,7 +22,7 @@ from contactplan.model.collision_spheres import (
     SphereSet,
     sphere_jacobians,
     sphere_positions,
-    spheres_near_frame,
+    touching_bodies,
 )
 from contactplan.model.environment import Environment
 from contactplan.model.robot import RobotModel
@@ -253,7 +253,6 @@ class _Rows:
 
 
 HARD_WEIGHT = 1e4  # weight of the equalities when a QP is retried with them soft
-POINT_CONTACT_REACH = 0.06  # m around a point contact where its link may touch the surface
 
 
 class PostureOptimizer:
@@ -463,33 +462,12 @@ class PostureOptimizer:
         return self._near(problem, sphere_positions(self.robot, self.spheres), margin)
 
     def _exclusions(self, problem: PoseProblem) -> list[set[str]]:
-        """Each sphere ignores the bodies its own joint (or a neighbour) is in contact with.
-
-        For a point contact only the spheres around the point do (within POINT_CONTACT_REACH
-        of it): a chest resting on a bar may touch it, the torso's edges a hand's width away
-        may not sink into it. A planar contact's whole link (the foot) may touch its surface.
-        """
+        """Each sphere ignores the bodies its link (or a neighbour) is in contact with (around
+        the point, for a point contact: see `touching_bodies`)."""
         assert self.spheres is not None
-        model = self.robot.model
-        touching: list[set[str]] = [set() for _ in self.spheres.joint]
-        for c in problem.contacts:
-            joint = self.robot.parent_joint(c.frame)
-            near = {joint, int(model.parents[joint])} | {
-                i for i in range(model.njoints) if model.parents[i] == joint
-            }
-            around = self._around(c.frame) if c.kind == "point" else None
-            for k, j in enumerate(self.spheres.joint):
-                if int(j) in near and (around is None or around[k]):
-                    touching[k].add(c.surface.body)
-        return touching
-
-    def _around(self, frame: str) -> np.ndarray:
-        """Spheres within POINT_CONTACT_REACH of a point-contact frame (cached per frame)."""
-        assert self.spheres is not None
-        if frame not in self._around_cache:
-            self._around_cache[frame] = spheres_near_frame(self.robot, self.spheres, frame,
-                                                           POINT_CONTACT_REACH)
-        return self._around_cache[frame]
+        return touching_bodies(self.robot, self.spheres,
+                               [(c.frame, c.kind, c.surface.body) for c in problem.contacts],
+                               self._around_cache)
 
     def worst_penetration(self, problem: PoseProblem) -> tuple[float, str | None]:
         """Smallest signed distance [m] of any robot sphere to a body it must not touch."""

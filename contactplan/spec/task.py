@@ -377,6 +377,24 @@ class EstimatorSpec(Spec):
     )
 
 
+class AvoidanceSpec(Spec):
+    """Online collision avoidance: the QP pushes the links whose collision spheres come closer
+    than `margin` to an environment body away from it (the controller's own model of the
+    world, at the estimated pelvis: the planned path may graze an obstacle and the body lags
+    it by centimetres)."""
+
+    margin: Positive = Field(0.03, description="distance below which a link is pushed away [m]")
+    weight: Positive = Field(500.0, description="weight of each push task (cf. Table I)")
+    gain: Positive = Field(10.0, description="rate at which a missing distance is recovered [1/s]")
+    period: Annotated[int, Field(ge=1)] = Field(
+        10, description="control ticks between two distance queries (the pushes are held)"
+    )
+    obstacles_only: bool = Field(
+        True, description="push away from bodies marked `obstacle: true` only; false: from "
+        "every body except where a contact of the current motion touches it"
+    )
+
+
 class ControllerSpec(Spec):
     """Online controller settings."""
 
@@ -392,6 +410,9 @@ class ControllerSpec(Spec):
         description="model: the CoM task tracks the internal model's CoM; estimate: the model's "
         "CoM shifted by the estimated pelvis's offset from the model's pelvis, so the CoM task "
         "(not only the light pelvis task) corrects where the body really is",
+    )
+    avoid_collisions: AvoidanceSpec | None = Field(
+        None, description="online collision avoidance against the environment; null: off"
     )
     base_feedback: Literal["tasks", "reset"] = Field(
         "tasks",
