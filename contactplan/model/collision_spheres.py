@@ -102,12 +102,12 @@ def sphere_positions(robot: RobotModel, spheres: SphereSet) -> np.ndarray:
     """
     joints, inverse = spheres.joints, spheres.joint_group
     oMi = robot.data.oMi
+    # one accessor call per joint (`homogeneous` holds the rotation and translation as they
+    # are) instead of two, and two copies for all joints instead of two per joint
+    placements = np.array([oMi[j].homogeneous for j in joints])
     rotations = np.empty((len(joints), 3, 3)).transpose(0, 2, 1)  # column-major 3 x 3 blocks
-    translations = np.empty((len(joints), 3))
-    for g, j in enumerate(joints):
-        placement = oMi[j]
-        rotations[g] = placement.rotation
-        translations[g] = placement.translation
+    rotations[...] = placements[:, :3, :3]
+    translations = placements[:, :3, 3]
     per_sphere = np.empty((len(inverse), 3, 3)).transpose(0, 2, 1)
     per_sphere[...] = rotations[inverse]
     return np.matmul(per_sphere, spheres.center[:, :, None])[:, :, 0] + translations[inverse]
@@ -133,7 +133,13 @@ def sphere_jacobians(robot: RobotModel, spheres: SphereSet, positions: np.ndarra
     index = np.arange(len(spheres.radius)) if rows is None else np.asarray(rows, dtype=np.intp)
     if not len(index):
         return np.empty((0, 3, robot.nv))
-    joints, group = np.unique(spheres.joint[index], return_inverse=True)
+    # np.unique(spheres.joint[index], return_inverse=True) from the precomputed groups
+    # (`spheres.joints` is sorted): the same joints, in the same order, without a sort
+    groups = spheres.joint_group[index]
+    present = np.zeros(len(spheres.joints), dtype=bool)
+    present[groups] = True
+    joints = np.asarray(spheres.joints)[present]
+    group = (np.cumsum(present) - 1)[groups]
     jacobians = np.array([pin.getJointJacobian(robot.model, robot.data, int(j), LWA)
                           for j in joints])
     origins = np.array([robot.data.oMi[int(j)].translation for j in joints])

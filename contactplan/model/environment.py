@@ -39,6 +39,7 @@ Signed distances
 
 from __future__ import annotations
 
+import threading
 from collections.abc import Collection, Iterable, Sequence
 from dataclasses import dataclass, field
 from typing import Literal
@@ -267,7 +268,8 @@ def _sphere_sdf(local: FloatArray, radius: FloatArray) -> tuple[FloatArray, Floa
 def _to_local(batch: _ShapeBatch, p: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
     """Coordinates of points (N, 3) in every body frame of a batch, one (N, B) array per axis.
 
-    The same products and sums, in the same order, as the einsum of `body_distances`.
+    The same products and sums, in the same order, as the einsum of `body_distances`; the
+    all-pairs form of the per-pair arithmetic in `Environment._nearest_bodies` (its reference).
     """
     dx = p[:, 0:1] - batch.position[:, 0]
     dy = p[:, 1:2] - batch.position[:, 1]
@@ -279,20 +281,30 @@ def _to_local(batch: _ShapeBatch, p: FloatArray) -> tuple[FloatArray, FloatArray
 
 
 def _box_distance(x: FloatArray, y: FloatArray, z: FloatArray, half: FloatArray) -> FloatArray:
-    """`_box_sdf`'s distance, per coordinate array: (N, B) -> (N, B)."""
+    """`_box_sdf`'s distance, per coordinate array: (N, B) -> (N, B) (the all-pairs form of
+    `_box_distance_pairs`)."""
     qx, qy, qz = np.abs(x) - half[:, 0], np.abs(y) - half[:, 1], np.abs(z) - half[:, 2]
     ox, oy, oz = np.maximum(qx, 0.0), np.maximum(qy, 0.0), np.maximum(qz, 0.0)
     out_norm = np.sqrt((ox * ox + oy * oy) + oz * oz)
     return out_norm + np.minimum(np.maximum(np.maximum(qx, qy), qz), 0.0)
 
 
-def _box_gradient(x: FloatArray, y: FloatArray, z: FloatArray, half: FloatArray) -> FloatArray:
-    """`_box_sdf`'s gradient (body frame) for single pairs: x, y, z (K,), half (K, 3).
+def _box_distance_pairs(local: FloatArray, half: FloatArray) -> FloatArray:
+    """`_box_distance` for single pairs: local (K, 3), half (K, 3) -> (K,), the same
+    operations per element in fewer numpy calls."""
+    q = np.abs(local) - half
+    out = np.maximum(q, 0.0)
+    out *= out
+    out_norm = np.sqrt((out[:, 0] + out[:, 1]) + out[:, 2])
+    return out_norm + np.minimum(np.maximum(np.maximum(q[:, 0], q[:, 1]), q[:, 2]), 0.0)
+
+
+def _box_gradient(local: FloatArray, half: FloatArray) -> FloatArray:
+    """`_box_sdf`'s gradient (body frame) for single pairs: local (K, 3), half (K, 3).
 
     The same operations on the same (K, 3) values, minus the distance and the error-state
     context that `_box_sdf` needs for its broadcast shapes; it runs every optimizer iteration.
     """
-    local = np.column_stack([x, y, z])
     q = np.abs(local) - half
     outside = np.maximum(q, 0.0)
     out_norm = np.linalg.norm(outside, axis=-1)
@@ -376,7 +388,8 @@ class NearestBodies:
     """(N,) smallest signed distance to any considered body, minus the sphere radius [m]."""
     column: NDArray[np.intp]
     """(N,) nearest body as an index into `distance_names` (meaningless where inf)."""
-    local: tuple[FloatArray, FloatArray, FloatArray]  # (N, bodies) body-frame coordinates
+    local: FloatArray
+    """(bodies, N, 3) body-frame coordinates, valid for each sphere's nearest body."""
 
     def gradient(self, rows: ArrayLike | None = None) -> FloatArray:
         """(K, 3) gradients of `distance` for `rows` (default: every sphere); zero where inf."""
@@ -385,26 +398,29 @@ class NearestBodies:
         best = self.column[index]
         ok = np.isfinite(self.distance[index])
         grad = np.zeros((len(index), 3))
+        if not len(env._column_kind):  # nothing to be near
+            return grad
+        kind = env._column_kind[best]  # shape batch of the nearest body, len(batches) = ground
+        if not ok.all():
+            kind[~ok] = -1
         start = 0
-        lx, ly, lz = self.local
-        for shape, batch in env._batches.items():
-            stop = start + len(batch.names)
-            sel = np.flatnonzero((best >= start) & (best < stop) & ok)
+        for k, (shape, batch) in enumerate(env._batches.items()):
+            sel = np.flatnonzero(kind == k)
             if len(sel):
                 column = best[sel]
                 b = column - start  # position in the shape batch
-                i = index[sel]
-                local = (lx[i, column], ly[i, column], lz[i, column])
+                xyz = self.local[column, index[sel]]
                 if shape == "box":
-                    g = _box_gradient(*local, batch.params[0][b])
+                    g = _box_gradient(xyz, batch.params[0][b])
                 elif shape == "cylinder":
-                    g = _cylinder_gradient(*local, batch.params[0][b], batch.params[1][b])
+                    g = _cylinder_gradient(xyz[:, 0], xyz[:, 1], xyz[:, 2], batch.params[0][b],
+                                           batch.params[1][b])
                 else:
-                    g = _sphere_gradient(*local)
+                    g = _sphere_gradient(xyz[:, 0], xyz[:, 1], xyz[:, 2])
                 grad[sel] = np.einsum("nij,nj->ni", batch.rotation[b], g)
-            start = stop
+            start += len(batch.names)
         if env.ground_height is not None:
-            grad[(best == start) & ok, 2] = 1.0
+            grad[kind == len(env._batches), 2] = 1.0
         return grad
 
     def names(self) -> list[str | None]:
@@ -413,6 +429,23 @@ class NearestBodies:
         return [names[j] if ok else None
                 for j, ok in zip(self.column.tolist(), np.isfinite(self.distance).tolist(),
                                  strict=True)]
+
+
+BOUND_SLACK = 1e-6
+"""[m] added to the upper bound a pair's lower bound is compared with in `Environment.nearest`:
+rounding in the moved bounds is ~1e-15 m per query, so a pair that could be the nearest is never
+skipped; a pair within a micrometre of it is merely computed for nothing."""
+
+
+@dataclass(eq=False)
+class _PairBounds:
+    """Lower and upper bounds on the distance of every (point, body) pair, from the last
+    exact value of each pair moved by how far its point has moved since: a signed distance
+    is 1-Lipschitz, so d(p', b) lies within d(p, b) -+ |p' - p|, whatever the points are."""
+
+    points: FloatArray  # (N, 3) where the bounds hold
+    lower: FloatArray  # (bodies, N)
+    upper: FloatArray  # (bodies, N)
 
 
 @dataclass(frozen=True, eq=False)
@@ -446,6 +479,15 @@ class Environment:
             rotation=np.concatenate([np.zeros((0, 3, 3))] + [b.rotation for b in batches]),
             params=(),
         )
+        # per body (column order): position (3) and rotation entries R[j, i] at 3 + 3 j + i,
+        # gathered per pair by one fancy index
+        self._frames = np.concatenate(
+            [self._all_bodies.position, self._all_bodies.rotation.reshape(-1, 9)], axis=1)
+        self._bounds: dict[tuple[int, int], _PairBounds] = {}  # by thread and point count
+        self._column_kind = np.array(  # per distance column: its shape batch (ground: last)
+            [k for k, b in enumerate(self._batches.values()) for _ in b.names]
+            + [len(self._batches)] * (self.ground_height is not None), dtype=np.intp)
+        self._skip_cache: dict[int, tuple[NDArray[np.bool_], FloatArray, NDArray[np.bool_]]] = {}
         self.distance_names: list[str] = [n for b in self._batches.values() for n in b.names]
         """Column order of `body_distances` (bodies by shape, then `ground`)."""
         if self.ground_height is not None:
@@ -604,9 +646,10 @@ class Environment:
     ) -> NearestBodies:
         """Distance of each sphere to its nearest body; gradients on request (`gradient`).
 
-        `excluded` is an (N, M) mask from `exclusion_mask`. Distances are computed for every
-        (sphere, body) pair with one numpy operation per coordinate; the arithmetic is that of
-        `body_distances`, so both give the same numbers to the last bit.
+        `excluded` is an (N, M) mask from `exclusion_mask`. Distances are computed for the
+        (sphere, body) pairs that may be the nearest (`_nearest_bodies`), with the arithmetic
+        of `body_distances`, so both give the same nearest distances to the last bit. The
+        body-frame coordinates kept for `gradient` are valid for each sphere's nearest body.
         """
         p = np.atleast_2d(np.asarray(points, dtype=float))
         n = len(p)
@@ -615,28 +658,112 @@ class Environment:
             r = np.broadcast_to(r, (n,))  # raises on a wrong count
         m = len(self.distance_names)
         if m == 0:
-            empty = np.zeros((n, 0))
             return NearestBodies(self, np.full(n, np.inf), np.zeros(n, dtype=np.intp),
-                                 (empty, empty, empty))
-        d = np.empty((n, m))
-        lx, ly, lz = _to_local(self._all_bodies, p)  # (N, bodies) each, columns as `d`
+                                 np.zeros((0, n, 3)))
+        bodies = len(self._all_bodies.names)
+        d = np.full((m, n), np.inf)  # transposed: reductions over bodies run along rows
+        local = np.empty((bodies, n, 3))
+        if self.ground_height is not None:
+            d[bodies] = p[:, 2] - self.ground_height
+            if excluded is not None:
+                d[bodies, excluded[:, bodies]] = np.inf
+        if bodies:
+            self._nearest_bodies(p, excluded, d, local)
+        best = np.argmin(d, axis=0)
+        return NearestBodies(self, d[best, np.arange(n)] - r, best, local)
+
+    def _skipped(self, excluded: NDArray[np.bool_], n: int
+                 ) -> tuple[FloatArray, NDArray[np.bool_]]:
+        """(bodies, N) inf where `excluded` skips a pair (else 0), and the pairs kept.
+
+        Kept for a read-only mask (the optimizer's, asked about every iteration): nothing can
+        change it behind the cache's back.
+        """
+        cached = self._skip_cache.get(id(excluded))
+        if cached is not None and cached[0] is excluded:
+            return cached[1], cached[2]
+        skipped = np.ascontiguousarray(excluded[:, :len(self._all_bodies.names)].T)
+        infinite = np.where(skipped, np.inf, 0.0)
+        kept = ~skipped
+        if not excluded.flags.writeable:
+            if len(self._skip_cache) >= 256:
+                self._skip_cache.clear()
+            self._skip_cache[id(excluded)] = (excluded, infinite, kept)
+        return infinite, kept
+
+    def _nearest_bodies(self, p: FloatArray, excluded: NDArray[np.bool_] | None, d: FloatArray,
+                        local: FloatArray) -> None:
+        """Fill `d` (M, N) with the exact distance of every (body, point) pair that could be
+        a point's nearest, `local` (bodies, N, 3) with their body-frame coordinates; the rest
+        of `d` stays inf.
+
+        The pairs skipped are those whose lower bound (`_PairBounds`) exceeds an upper bound
+        of another body of the same point (or its exact ground distance): they are farther
+        than that body, so never the nearest nor tied with it. Computed pairs get the same
+        products and sums, in the same order, as `_to_local` and `_box_distance` (etc.) on all
+        pairs, so the nearest body and its distance are the same to the last bit.
+        """
+        n, bodies = len(p), len(self._all_bodies.names)
+        key = (threading.get_ident(), n)  # a thread's queries never move another's bounds
+        state = self._bounds.get(key)
+        if state is None:
+            state = _PairBounds(p.copy(), np.full((bodies, n), -np.inf),
+                                np.full((bodies, n), np.inf))
+            if len(self._bounds) >= 64:  # threads come and go (bounds only save work)
+                self._bounds.clear()
+            self._bounds[key] = state
+        else:
+            moved = p - state.points
+            step = np.sqrt(np.einsum("ij,ij->i", moved, moved))
+            if not np.isfinite(step.sum()):
+                state.lower.fill(-np.inf)
+                state.upper.fill(np.inf)
+            else:
+                state.lower -= step
+                state.upper += step
+            state.points[...] = p
+        if excluded is None:
+            limit = state.upper.min(axis=0)
+        else:
+            infinite, kept = self._skipped(excluded, n)
+            limit = (state.upper + infinite).min(axis=0)
+        if self.ground_height is not None:
+            limit = np.fmin(limit, d[bodies])  # a nan point (nan ground) keeps every pair
+        limit += BOUND_SLACK
+        need = state.lower <= limit
+        if excluded is not None:
+            need &= kept
+        pairs = need.reshape(-1).nonzero()[0]  # body-major: each shape's pairs are one slice
+        if not len(pairs):
+            return
+        cols = pairs // n
+        frame = self._frames[cols]
+        offset = p[pairs - cols * n] - frame[:, :3]
+        rotation = frame[:, 3:].reshape(-1, 3, 3)
+        # _to_local's products and sums: x_i = (dx R_0i + dy R_1i) + dz R_2i
+        xyz = (offset[:, 0:1] * rotation[:, 0] + offset[:, 1:2] * rotation[:, 1]) \
+            + offset[:, 2:3] * rotation[:, 2]
+        dist = np.empty(len(pairs))
         start = 0
         for shape, batch in self._batches.items():
             stop = start + len(batch.names)
-            x, y, z = lx[:, start:stop], ly[:, start:stop], lz[:, start:stop]
-            if shape == "box":
-                d[:, start:stop] = _box_distance(x, y, z, batch.params[0])
-            elif shape == "cylinder":
-                d[:, start:stop] = _cylinder_distance(x, y, z, *batch.params)
-            else:
-                d[:, start:stop] = np.sqrt((x * x + y * y) + z * z) - batch.params[0]
+            lo, hi = np.searchsorted(cols, (start, stop))
+            if hi > lo:
+                b = cols[lo:hi] - start
+                part = xyz[lo:hi]
+                if shape == "box":
+                    dist[lo:hi] = _box_distance_pairs(part, batch.params[0][b])
+                elif shape == "cylinder":
+                    dist[lo:hi] = _cylinder_distance(part[:, 0], part[:, 1], part[:, 2],
+                                                     batch.params[0][b], batch.params[1][b])
+                else:
+                    x, y, z = part[:, 0], part[:, 1], part[:, 2]
+                    dist[lo:hi] = np.sqrt((x * x + y * y) + z * z) - batch.params[0][b]
             start = stop
-        if self.ground_height is not None:
-            d[:, start] = p[:, 2] - self.ground_height
-        if excluded is not None:
-            d[excluded] = np.inf
-        best = np.argmin(d, axis=1)
-        return NearestBodies(self, d[np.arange(n), best] - r, best, (lx, ly, lz))
+        d.reshape(-1)[pairs] = dist  # the body rows of `d` come first, as in `need`
+        state.lower.reshape(-1)[pairs] = dist
+        state.upper.reshape(-1)[pairs] = dist
+        local.reshape(-1, 3)[pairs] = xyz
 
     def query(
         self,

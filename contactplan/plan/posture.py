@@ -58,10 +58,28 @@ class PostureResult:
     history: list[float] = field(default_factory=list)
 
 
+def _2d(a: np.ndarray) -> np.ndarray:
+    """`np.atleast_2d` for the float arrays built here, without its generic overhead (it
+    runs for every row of every QP)."""
+    if type(a) is np.ndarray and a.dtype == np.float64:
+        if a.ndim == 2:
+            return a
+        if a.ndim == 1:
+            return a[None, :]
+    return np.atleast_2d(a)
+
+
+def _1d(b: np.ndarray) -> np.ndarray:
+    """`np.atleast_1d` likewise."""
+    if type(b) is np.ndarray and b.dtype == np.float64 and b.ndim >= 1:
+        return b
+    return np.atleast_1d(b)
+
+
 def _expr(a: np.ndarray, b: np.ndarray) -> placo.Expression:
     e = placo.Expression()
-    e.A = np.atleast_2d(a)
-    e.b = np.atleast_1d(b)
+    e.A = _2d(a)
+    e.b = _1d(b)
     return e
 
 
@@ -73,13 +91,13 @@ class _Blocks:
         self.n = nv + 3 * m
 
     def on_dq(self, a: np.ndarray) -> np.ndarray:
-        a = np.atleast_2d(a)
+        a = _2d(a)
         out = np.zeros((a.shape[0], self.n))
         out[:, : self.nv] = a
         return out
 
     def on_f(self, k: int, a: np.ndarray) -> np.ndarray:
-        a = np.atleast_2d(a)
+        a = _2d(a)
         out = np.zeros((a.shape[0], self.n))
         out[:, self.nv + 3 * k : self.nv + 3 * k + 3] = a
         return out
@@ -202,8 +220,8 @@ class _Rows:
             self.soft.append((self.blocks.on_dq(a), b, HARD_WEIGHT))
         else:
             assert not self.eq_tail, "array rows after expression rows would change the order"
-            self.eq_a.append(np.atleast_2d(a))
-            self.eq_b.append(np.atleast_1d(b))
+            self.eq_a.append(_2d(a))
+            self.eq_b.append(_1d(b))
 
     def equality_expression(self, expression: placo.Expression) -> None:
         if self.soft_equalities:
@@ -214,8 +232,8 @@ class _Rows:
     def inequality(self, a: np.ndarray, b: np.ndarray) -> None:
         """``a x + b <= 0``."""
         assert not self.ineq_tail, "array rows after expression rows would change the order"
-        self.ineq_a.append(np.atleast_2d(a))
-        self.ineq_b.append(np.atleast_1d(b))
+        self.ineq_a.append(_2d(a))
+        self.ineq_b.append(_1d(b))
 
     def inequality_expression(self, expression: placo.Expression) -> None:
         """``expression <= 0``."""
@@ -268,6 +286,7 @@ class PostureOptimizer:
         self._scale = 1.0
         self._setup: _Setup | None = None
         self._around_cache: dict[str, np.ndarray] = {}
+        self._mask_cache: dict[tuple[tuple[str, str, str], ...], np.ndarray] = {}
 
     def _setup_for(self, problem: PoseProblem) -> _Setup:
         """The rows shared by the QPs of one solve (rebuilt for every solve)."""
@@ -294,8 +313,7 @@ class PostureOptimizer:
         inequalities = np.vstack([boxes, joints, -joints, eye, -eye])
         excluded = None
         if self.spheres is not None:
-            excluded = self.env.exclusion_mask(
-                len(self.spheres.radius), exclude_per_point=self._exclusions(problem))
+            excluded = self._exclusion_mask(problem)
         return _Setup(
             problem=problem,
             blocks=blocks,
@@ -371,9 +389,17 @@ class PostureOptimizer:
         com, jcom = robot.com(), robot.com_jacobian()
         w = self.weight
         moment_rows = np.zeros((3, blocks.n))
-        for k, (_, frame) in enumerate(setup.force_frames):
-            start = robot.nv + 3 * k
-            moment_rows[:, start:start + 3] += pin.skew(robot.position(frame))
+        if m:
+            # pin.skew(p) = [[0, -z, y], [z, 0, -x], [-y, x, 0]] per force point, added to its
+            # zero block entry by entry (the same sums as one += pin.skew per point)
+            points = np.array([robot.position(frame) for _, frame in setup.force_frames])
+            block = moment_rows[:, robot.nv:]
+            block[0, 1::3] += -points[:, 2]
+            block[0, 2::3] += points[:, 1]
+            block[1, 0::3] += points[:, 2]
+            block[1, 2::3] += -points[:, 0]
+            block[2, 0::3] += -points[:, 1]
+            block[2, 1::3] += points[:, 0]
         perp = np.array([[0.0, 1.0, 0.0], [-1.0, 0.0, 0.0], [0.0, 0.0, 0.0]])  # c -> c x e_z
         moment_rows[:, :robot.nv] -= w * (perp @ jcom)
         rows.equality_expression(setup.force_balance)
@@ -452,8 +478,21 @@ class PostureOptimizer:
         if self._setup is not None and self._setup.problem is problem:
             assert self._setup.excluded is not None
             return self._setup.excluded
-        return self.env.exclusion_mask(len(self.spheres.radius),
-                                       exclude_per_point=self._exclusions(problem))
+        return self._exclusion_mask(problem)
+
+    def _exclusion_mask(self, problem: PoseProblem) -> np.ndarray:
+        """The mask of `_exclusions(problem)`, kept per set of contacts: it depends on the
+        contacts' (frame, kind, body) only, and the path checks ask for it at every blend
+        step of a move (building it takes longer than the distance query)."""
+        assert self.spheres is not None
+        key = tuple((c.frame, c.kind, c.surface.body) for c in problem.contacts)
+        mask = self._mask_cache.get(key)
+        if mask is None:
+            mask = self.env.exclusion_mask(len(self.spheres.radius),
+                                           exclude_per_point=self._exclusions(problem))
+            mask.setflags(write=False)  # shared by every problem with these contacts
+            self._mask_cache[key] = mask
+        return mask
 
     def _collisions(self, problem: PoseProblem, margin: float
                     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
