@@ -108,20 +108,19 @@ def _refine(ctx: Context, problem: Any, clearance_problem: Any, qa: np.ndarray, 
     q_mid = result.q
     first, _ = blend_clearance(ctx, clearance_problem, qa, q_mid)
     second, _ = blend_clearance(ctx, clearance_problem, q_mid, qb)
-    before: list[tuple[float, dict[str, Any]]] = []
-    after: list[tuple[float, dict[str, Any]]] = []
-    if depth > 1 and first < enough:
-        found, through = _refine(ctx, problem, clearance_problem, qa, q_mid, first, s0, at,
+
+    def half(q0: np.ndarray, q1: np.ndarray, straight: float, h0: float, h1: float
+             ) -> tuple[list[tuple[float, dict[str, Any]]], float]:
+        """One half's feasible via poses and its clearance (straight if it needs none)."""
+        if depth <= 1 or straight >= enough:
+            return [], straight
+        found, through = _refine(ctx, problem, clearance_problem, q0, q1, straight, h0, h1,
                                  enough, depth - 1, label)
         kept = [x for x in found if x[1]["feasible"]]
-        if kept:
-            before, first = kept, through
-    if depth > 1 and second < enough:
-        found, through = _refine(ctx, problem, clearance_problem, q_mid, qb, second, at, s1,
-                                 enough, depth - 1, label)
-        kept = [x for x in found if x[1]["feasible"]]
-        if kept:
-            after, second = kept, through
+        return (kept, through) if kept else ([], straight)
+
+    before, first = half(qa, q_mid, first, s0, at)
+    after, second = half(q_mid, qb, second, at, s1)
     path = min(first, second)
     record["_clearance"] = path
     if path < clearance + MIN_GAIN:
