@@ -6,9 +6,10 @@ whole problem to SLSQP as a smooth NLP and so tells how much that structure is w
 
 Variables x = [base position (3), base rotation vector (3), joints (nj), forces / (m g) (3 m)]
 (forces scaled by the robot weight so that every variable is O(1)). Equalities mirror the
-rows of `posture.py`: contact targets (point: 3 rows, or 1 row onto the surface plus an
-in-rectangle inequality when no target is given), sole z axis along the surface normal
-(2 rows) and the sole yaw (1 row) for planar contacts, and the 6 base rows of
+rows of `posture.py`: contact targets on the contact's anchor frame (point: 3 rows; planar:
+the anchor's 2 in-plane rows plus the sole's height; without a target: 1 row onto the surface
+plus in-rectangle inequalities), sole z axis along the surface normal (2 rows) and the sole
+yaw (1 row) for planar contacts, and the 6 base rows of
 g(q) = sum_k J_k^T f_k (divided by m g, as `posture.py` scales them). Inequalities: the
 force boxes; joint limits are bounds. The objective is the pose cost C_p of
 `pose_cost_terms`. Every constraint Jacobian and the objective gradient are analytic
@@ -45,6 +46,7 @@ class BaselineResult:
     success: bool  # SLSQP's own flag
     message: str
     solve_time: float  # wall time of the whole solve [s]
+    cpu_time: float  # process CPU time of the same span [s]
     contact_error: float  # worst contact error [m], by forward kinematics
     base_residual: float  # max |g(q)[:6] - sum J^T f| of these forces [N, N m], the oracle's
     cost: float
@@ -217,8 +219,18 @@ class SlsqpBaseline:
             p = robot.position(c.frame)
             n = c.surface.normal
             if c.position is not None:
-                values.append(p - c.position)
-                rows.append(jac[:3])
+                # the target fixes the anchor frame (default: the contact frame itself)
+                anchor_jac = robot.jacobian(c.anchor)[:3]
+                anchor = robot.position(c.anchor)
+                if c.kind == "planar":  # anchor (u, v) and sole height, as posture.py does
+                    for axis in (c.surface.u_axis, c.surface.v_axis):
+                        values.append(np.array([axis @ (anchor - c.position)]))
+                        rows.append((axis @ anchor_jac)[None])
+                    values.append(np.array([n @ (p - c.surface.origin)]))
+                    rows.append((n @ jac[:3])[None])
+                else:
+                    values.append(anchor - c.position)
+                    rows.append(anchor_jac)
             else:
                 values.append(np.array([n @ (p - c.surface.origin)]))
                 rows.append((n @ jac[:3])[None])
@@ -273,22 +285,30 @@ class SlsqpBaseline:
         return value / w, jac_x / w
 
     def _inequalities(self, problem: PoseProblem, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Force boxes (scaled by m g) and in-rectangle rows of untargeted contacts, >= 0."""
+        """Force boxes (scaled by m g), then in-rectangle rows of untargeted contacts, >= 0."""
         return self._memoized("ineq", x, lambda: self._inequalities_at(problem, x))
 
     def _inequalities_at(
         self, problem: PoseProblem, x: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray]:
-        point = self._at(x)
-        robot, w = self.robot, self.weight
-        n_x, n_q = x.size, self.n_q()
-        values: list[float] = []
+        a, b = self.force_box(problem)
+        values, rows = self._rectangles(problem, x)
+        return np.concatenate([a @ x + b, values]), np.vstack([a, rows])
+
+    def force_box(self, problem: PoseProblem) -> tuple[np.ndarray, np.ndarray]:
+        """(A, b) with A x + b >= 0: friction pyramids and normal-force bounds per force point.
+
+        Linear in the scaled forces and independent of x, which is why a solver that takes
+        linear constraints apart (SNOPT) can be handed them as such.
+        """
+        w, n_q = self.weight, self.n_q()
+        n_x = n_q + 3 * sum(len(c.force_frames) for c in problem.contacts)
         rows: list[np.ndarray] = []
+        offsets: list[float] = []
         k = 0
         for c in problem.contacts:
             n, t1, t2 = c.surface.normal, c.surface.u_axis, c.surface.v_axis
             for _ in c.force_frames:
-                y = x[n_q + 3 * k : n_q + 3 * k + 3]
                 candidates = [
                     (n, -c.force_min / w),
                     (c.mu * n - t1, 0.0),
@@ -302,21 +322,34 @@ class SlsqpBaseline:
                     row = np.zeros(n_x)
                     row[n_q + 3 * k : n_q + 3 * k + 3] = a
                     rows.append(row)
-                    values.append(float(a @ y + b))
+                    offsets.append(b)
                 k += 1
-            if c.position is None:
-                jac = robot.jacobian(c.frame)[:3]
-                local = robot.position(c.frame) - c.surface.origin
-                for axis, half in (
-                    (c.surface.u_axis, c.surface.half_extents[0]),
-                    (c.surface.v_axis, c.surface.half_extents[1]),
-                ):
-                    for sign in (1.0, -1.0):
-                        row = np.zeros(n_x)
-                        row[:n_q] = -sign * (axis @ jac) @ point.to_v
-                        rows.append(row)
-                        values.append(half - sign * float(axis @ local))
-        return np.array(values), np.vstack(rows)
+        return np.vstack(rows), np.array(offsets)
+
+    def rectangles(self, problem: PoseProblem, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """In-rectangle rows (>= 0) of the contacts without a target, with their Jacobian."""
+        return self._memoized("rect", x, lambda: self._rectangles(problem, x))
+
+    def _rectangles(self, problem: PoseProblem, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        point = self._at(x)
+        robot, n_q = self.robot, self.n_q()
+        values: list[float] = []
+        rows: list[np.ndarray] = []
+        for c in problem.contacts:
+            if c.position is not None:
+                continue
+            jac = robot.jacobian(c.frame)[:3]
+            local = robot.position(c.frame) - c.surface.origin
+            for axis, half in (
+                (c.surface.u_axis, c.surface.half_extents[0]),
+                (c.surface.v_axis, c.surface.half_extents[1]),
+            ):
+                for sign in (1.0, -1.0):
+                    row = np.zeros(x.size)
+                    row[:n_q] = -sign * (axis @ jac) @ point.to_v
+                    rows.append(row)
+                    values.append(half - sign * float(axis @ local))
+        return np.array(values), np.array(rows).reshape(len(values), x.size)
 
     # --- helpers ---------------------------------------------------------------------------
 
@@ -367,7 +400,7 @@ class SlsqpBaseline:
     # --- solve -----------------------------------------------------------------------------
 
     def solve(self, problem: PoseProblem) -> BaselineResult:
-        started = time.perf_counter()
+        started, cpu = time.perf_counter(), time.process_time()
         self.evaluations = 0
         robot, n_q = self.robot, self.n_q()
         x0 = self.initial(problem)
@@ -404,7 +437,7 @@ class SlsqpBaseline:
             int(result.nit),
             bool(result.success),
             str(result.message),
-            time.perf_counter() - started,
+            (time.perf_counter() - started, time.process_time() - cpu),
         )
 
     def result(
@@ -414,9 +447,12 @@ class SlsqpBaseline:
         iterations: int,
         success: bool,
         message: str,
-        elapsed: float,
+        elapsed: tuple[float, float],
     ) -> BaselineResult:
-        """Everything reported about a final x, checked by forward kinematics and the oracle."""
+        """Everything reported about a final x, checked by forward kinematics and the oracle.
+
+        elapsed: wall and CPU seconds of the solve (this check is not part of it).
+        """
         point = self._at(x)
         q, forces = point.q.copy(), point.forces.copy()
         cost = float(sum(_pose_cost_terms(self.optimizer, problem, q, forces).values()))
@@ -430,85 +466,10 @@ class SlsqpBaseline:
             iterations,
             success,
             message,
-            elapsed,
+            elapsed[0],
+            elapsed[1],
             error,
             residual,
             cost,
             self.evaluations,
         )
-
-
-def drake_available() -> str | None:
-    """None when pydrake with SNOPT can run here, else why not (it is never installed here)."""
-    try:
-        from pydrake.solvers import SnoptSolver
-    except ImportError:
-        return "not installed"
-    if not SnoptSolver().available():
-        return "pydrake installed, but without SNOPT"
-    return None
-
-
-def solve_with_snopt(baseline: SlsqpBaseline, problem: PoseProblem) -> BaselineResult:
-    """The same NLP as `SlsqpBaseline.solve`, handed to SNOPT through pydrake.
-
-    Values and Jacobians come from the baseline's callbacks; pydrake asks for them with
-    AutoDiffXd inputs, so each callback maps x's derivatives through our Jacobian.
-    Not exercised where pydrake is absent (as on the project's machines).
-    """
-    from pydrake.autodiffutils import AutoDiffXd
-    from pydrake.solvers import MathematicalProgram, SnoptSolver, SolverOptions
-
-    def through(
-        fun: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]],
-    ) -> Callable[[np.ndarray], np.ndarray]:
-        def wrapped(z: np.ndarray) -> np.ndarray:
-            if z.dtype != object:
-                return fun(np.asarray(z, dtype=float))[0]
-            x = np.array([zi.value() for zi in z])
-            dx = np.vstack([zi.derivatives() for zi in z])
-            value, jac = fun(x)
-            grad = jac @ dx
-            return np.array([AutoDiffXd(float(v), g) for v, g in zip(value, grad, strict=True)])
-
-        return wrapped
-
-    started = time.perf_counter()
-    baseline.evaluations = 0
-    robot, n_q = baseline.robot, baseline.n_q()
-    x0 = baseline.initial(problem)
-    prog = MathematicalProgram()
-    x = prog.NewContinuousVariables(x0.size, "x")
-    cost = through(
-        lambda y: (
-            np.array([baseline._cost(problem, y)]),
-            baseline._cost_gradient(problem, y)[None],
-        )
-    )
-    prog.AddCost(lambda z: cost(z)[0], vars=x)
-    eq_value = baseline._equalities(problem, x0)[0]
-    prog.AddConstraint(
-        through(lambda y: baseline._equalities(problem, y)),
-        np.zeros(eq_value.size),
-        np.zeros(eq_value.size),
-        vars=x,
-    )
-    ineq_value = baseline._inequalities(problem, x0)[0]
-    prog.AddConstraint(
-        through(lambda y: baseline._inequalities(problem, y)),
-        np.zeros(ineq_value.size),
-        np.full(ineq_value.size, np.inf),
-        vars=x,
-    )
-    prog.AddBoundingBoxConstraint(robot.q_min, robot.q_max, x[6:n_q])
-    options = SolverOptions()
-    solver = SnoptSolver()
-    for name in ("Major feasibility tolerance", "Major optimality tolerance"):
-        options.SetOption(solver.solver_id(), name, baseline.ftol)
-    result = solver.Solve(prog, x0, options)
-    elapsed = time.perf_counter() - started
-    info = result.get_solver_details().info
-    solution = np.asarray(result.GetSolution(x), dtype=float)
-    return baseline.result(
-        problem, solution, -1, bool(result.is_success()), f"SNOPT info {info}", elapsed
-    )

@@ -1,0 +1,64 @@
+"""The Drake + SNOPT benchmark baseline solves the same NLP as our optimizer (optional extra).
+
+Skipped where pydrake with SNOPT is not installed (the `bench` extra). Checks that the
+wrapper hands SNOPT the right problem: its pose passes the planner's `judge`, an independent
+pinocchio model finds its own forces in equilibrium, and it lands on our optimizer's optimum
+(same pose cost, same joints) from the same start.
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+pytest.importorskip("pydrake.solvers")
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "bench"))
+
+from drake_baseline import SnoptBaseline, drake_available  # noqa: E402
+from slsqp_baseline import SlsqpBaseline, independent_base_residual  # noqa: E402
+
+from contactplan.plan.candidates import nominal_configurations, phase_candidates  # noqa: E402
+from contactplan.plan.evaluate import Context, build_problem, judge  # noqa: E402
+from contactplan.plan.posture import pose_cost_terms  # noqa: E402
+from contactplan.spec.project import load_task  # noqa: E402
+
+DATA = Path(__file__).parent / "data"
+
+
+@pytest.mark.skipif(drake_available() is not None, reason=str(drake_available()))
+@pytest.mark.parametrize(
+    ("task", "phase", "candidate"), [("squat_task.yaml", 1, 0), ("seated_foot_out.yaml", 1, 1)]
+)
+def test_snopt_reaches_our_optimum(task: str, phase: int, candidate: int) -> None:
+    """squat: targeted planar feet; seated: 5 contacts, untargeted wrists (in-rectangle rows).
+
+    The seated candidate is one that both solvers find feasible (candidate 0 penetrates the
+    seat frame whoever solves it).
+    """
+    loaded = load_task(DATA / task)
+    ctx = Context.from_task(loaded)
+    nominals = nominal_configurations(loaded, ctx.robot)
+    descriptor = phase_candidates(loaded, ctx.env, phase, nominals[phase])[candidate]
+    problem = build_problem(ctx, descriptor, {})
+
+    snopt = SnoptBaseline(SlsqpBaseline(ctx.optimizer))
+    try:
+        theirs = snopt.solve(problem)
+    finally:
+        snopt.close()
+    ours = ctx.optimizer.solve(problem)
+
+    assert theirs.success, theirs.message
+    assert theirs.iterations > 0  # major iterations, read from SNOPT's print file
+    frames = [f for c in problem.contacts for f in c.force_frames]
+    assert independent_base_residual(loaded.urdf_path, theirs.q, frames, theirs.forces) < 1e-2
+    verdict = judge(ctx, problem, theirs.q)
+    assert max(verdict["errors"]) < 1e-6
+    assert not verdict["violations"]
+    assert ours.converged
+    cost_ours = sum(pose_cost_terms(ctx.optimizer, problem, ours.q, ours.forces).values())
+    assert theirs.cost == pytest.approx(cost_ours, rel=1e-3)
+    assert np.max(np.abs(theirs.q[7:] - ours.q[7:])) < 5e-3  # rad
