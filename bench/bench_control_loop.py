@@ -1,9 +1,10 @@
 """Benchmark: the 1 kHz closed loop (estimator, QP, servo) on the emulator, per tick.
 
-Run ``python bench/bench_control_loop.py [TASK] [--seconds S] [--profile] [--top N]``. TASK
-defaults to the squat test task (``tests/data/squat_task.yaml``: Atlas, stand then one foot
-on a step). The plan comes from ``contactplan.cli.run_planner``, so the plan cache is used
-(``CONTACTPLAN_CACHE``).
+Run ``python bench/bench_control_loop.py [TASK] [--seconds S] [--plan FILE] [--profile]
+[--top N]``. TASK defaults to the squat test task (``tests/data/squat_task.yaml``: Atlas,
+stand then one foot on a step). The plan comes from ``contactplan.cli.run_planner``, so the
+plan cache is used (``CONTACTPLAN_CACHE``), or from ``--plan FILE`` (the same plan for runs
+of two code versions, whose plan caches may differ).
 
 Three loops of S simulated seconds each (default 5), in one process, each on a fresh
 emulator of the task's robot and environment, started at the plan's first pose:
@@ -23,11 +24,13 @@ the executor's parts, the reference generator, ``OnlinePoseOptimizer.step`` (the
 PlaCo ``KinematicsSolver.solve`` inside it, the static torques and the servo law alone;
 logging (the whole ``_Recorder`` call: ground-truth reads, JSON encoding, MCAP writes); the
 whole tick (interval between successive ticks, everything included); the real-time factor
-(simulated time / wall time of ``Executor.run``, set-up excluded). Then our tick as a ratio to
-the bare PD tick. ``--profile`` adds a fourth, cProfiled run of loop 1 and prints the top
-entries by own time and by cumulative time (PyBullet calls appear by name; pinocchio and
-PlaCo calls are Boost.Python functions that cProfile attributes to their Python caller,
-except ``KinematicsSolver.solve``, which the proxy makes visible as ``solve`` of this file).
+(simulated time / wall time of ``Executor.run``, set-up excluded); the process CPU time of
+each loop (``time.process_time``, all threads: steadier than wall time on a shared machine).
+Then our tick as a ratio to the bare PD tick, in wall time and in CPU time. ``--profile``
+adds a fourth, cProfiled run of loop 1 and prints the top entries by own time and by
+cumulative time (PyBullet calls appear by name; pinocchio and PlaCo calls are Boost.Python
+functions that cProfile attributes to their Python caller, except
+``KinematicsSolver.solve``, which the proxy makes visible as ``solve`` of this file).
 Timings are reported, not asserted. Targets (issue): QP p99 <= 0.3 ms; closed loop >= 3x
 real time headless.
 """
@@ -54,6 +57,7 @@ from contactplan.control.reference import planned_poses
 from contactplan.emulator.emulator import Emulator
 from contactplan.log.writer import RunLogger
 from contactplan.model.robot import RobotModel
+from contactplan.plan.planfile import read_plan_for
 from contactplan.run import _Recorder
 from contactplan.spec.project import LoadedTask, load_task
 
@@ -191,9 +195,11 @@ def run_executor(
             executor.servo.command = parts["servo_law"]
         solver = TimedSolver(executor.qp.solver)
         executor.qp.solver = solver
+        cpu = time.process_time()
         try:
             result = executor.run(seconds)
         finally:
+            cpu = time.process_time() - cpu
             if logger is not None:
                 logger.finish()
         truth = emulator.truth()
@@ -209,6 +215,7 @@ def run_executor(
         "static_solves": solves,
         "period": executor.statics.period,
         "messages": logger.messages_written if logger is not None else 0,
+        "cpu": cpu,
     }
 
 
@@ -222,6 +229,7 @@ def run_bare_pd(loaded: LoadedTask, plan: dict[str, Any], seconds: float) -> dic
     reads, laws, steps, ticks = [], [], [], []
     with emulator:
         n = round(seconds / emulator.dt)
+        cpu = time.process_time()
         started = time.perf_counter()
         data = emulator.read()
         for _ in range(n):
@@ -238,8 +246,10 @@ def run_bare_pd(loaded: LoadedTask, plan: dict[str, Any], seconds: float) -> dic
             reads.append(t3 - t2)
             ticks.append(t3 - t0)
         wall = time.perf_counter() - started
+        cpu = time.process_time() - cpu
         truth = emulator.truth()
     return {
+        "cpu": cpu,
         "law": laws,
         "step": steps,
         "read": reads,
@@ -266,6 +276,12 @@ def report_executor(name: str, run: dict[str, Any], with_log: bool) -> float:
         f"\n{name}: {result.sim_time:.3f} s simulated in {result.wall_time:.2f} s wall "
         f"-> real-time factor {rtf:.2f}  ({status}; phases {result.phases_entered}; "
         f"final pelvis z {run['pelvis_z']:.3f} m)"
+    )
+    ticks = len(timings["tick"])
+    print(
+        f"  CPU time (process, all threads) {run['cpu']:.2f} s: "
+        f"{1e3 * run['cpu'] / ticks:.3f} ms per tick -> CPU real-time factor "
+        f"{result.sim_time / run['cpu']:.2f}"
     )
     header()
     row("estimator", timings["estimator"])
@@ -315,11 +331,21 @@ def main() -> None:
     parser.add_argument("--seconds", type=float, default=5.0, help="simulated time per loop")
     parser.add_argument("--profile", action="store_true", help="add a cProfiled run")
     parser.add_argument("--top", type=int, default=25, help="cProfile entries to print")
+    parser.add_argument(
+        "--plan",
+        type=Path,
+        default=None,
+        help="use this plan.json instead of the planner's (cached) plan: the same plan for "
+        "runs on different code versions",
+    )
     args = parser.parse_args()
 
     load_start = os.getloadavg()[0]
     loaded = load_task(args.task)
-    plan, plan_path = run_planner(loaded, None, None, True, False)
+    if args.plan is not None:
+        plan, plan_path = read_plan_for(loaded, args.plan), args.plan
+    else:
+        plan, plan_path = run_planner(loaded, None, None, True, False)
     robot = RobotModel(loaded.urdf_path, loaded.robot)
     print(
         f"task {loaded.task.name} ({args.task}), plan {plan_path}, sequence "
@@ -342,6 +368,10 @@ def main() -> None:
         f"real-time factor {pd['rtf']:.2f}  (pelvis z {pd['z0']:.3f} -> "
         f"{pd['pelvis_z']:.3f} m)"
     )
+    print(
+        f"  CPU time {pd['cpu']:.2f} s: {1e3 * pd['cpu'] / len(pd['tick']):.3f} ms per tick -> "
+        f"CPU real-time factor {pd['sim'] / pd['cpu']:.2f}"
+    )
     header()
     row("PD law", pd["law"])
     hardware = [a + b for a, b in zip(pd["step"], pd["read"], strict=True)]
@@ -362,6 +392,14 @@ def main() -> None:
         f"without logging p50 {ours_control['p50'] / base['p50']:.1f}x, "
         f"p99 {ours_control['p99'] / base['p99']:.1f}x, "
         f"mean {ours_control['mean'] / base['mean']:.1f}x"
+    )
+    cpu_ours = logged["cpu"] / len(logged["timings"]["tick"])
+    cpu_control = bare_exec["cpu"] / len(bare_exec["timings"]["tick"])
+    cpu_pd = pd["cpu"] / len(pd["tick"])
+    print(
+        f"  CPU per tick / bare PD CPU per tick: with logging {cpu_ours / cpu_pd:.2f}x, "
+        f"without logging {cpu_control / cpu_pd:.2f}x ({1e3 * cpu_ours:.3f} / "
+        f"{1e3 * cpu_control:.3f} / {1e3 * cpu_pd:.3f} ms)"
     )
     qp_met = "met" if qp["p99"] <= QP_P99_TARGET * 1e3 else "NOT met"
     print(

@@ -68,7 +68,10 @@ def steady_state_gain(
 
 def rotation_xyzw(quat: np.ndarray) -> np.ndarray:
     """Rotation matrix of a quaternion [qx, qy, qz, qw], normalized (Python floats: fast)."""
-    x, y, z, w = (float(c) for c in quat)
+    if isinstance(quat, np.ndarray) and quat.dtype == np.float64:
+        x, y, z, w = quat.tolist()  # the same Python floats as float() of each, faster
+    else:
+        x, y, z, w = (float(c) for c in quat)
     n = 2.0 / (x * x + y * y + z * z + w * w)
     return np.array(
         [

@@ -49,6 +49,27 @@ class Reference:
     torques: np.ndarray  # static joint torques tau_d (feed-forward)
 
 
+def _target(dt: float, gain: TaskGainSpec, x: np.ndarray, xd: np.ndarray, xdot: np.ndarray,
+            xdot_d: np.ndarray) -> np.ndarray:
+    """x + dT (kp (x_d - x) + kd (xdot_d - xdot)), the displacement target of a task."""
+    return x + dt * (gain.kp * (xd - x) + gain.kd * (xdot_d - xdot))
+
+
+def _pd3(dt: float, kp: float, kd: float, x: np.ndarray, a: np.ndarray, b: np.ndarray,
+         c: np.ndarray, d: np.ndarray) -> np.ndarray:
+    """x + dT (kp (a - b) + kd (c - d)) for 3-vectors, in Python floats: numpy's operations
+    one by one in the same order, so the same bits, at a third of numpy's per-call cost on
+    such short vectors."""
+    x0, x1, x2 = x.tolist()
+    a0, a1, a2 = a.tolist()
+    b0, b1, b2 = b.tolist()
+    c0, c1, c2 = c.tolist()
+    d0, d1, d2 = d.tolist()
+    return np.array([x0 + dt * (kp * (a0 - b0) + kd * (c0 - d0)),
+                     x1 + dt * (kp * (a1 - b1) + kd * (c1 - d1)),
+                     x2 + dt * (kp * (a2 - b2) + kd * (c2 - d2))])
+
+
 class OnlinePoseOptimizer:
     """The 1 kHz QP of the controller, on the robot's PlaCo wrapper."""
 
@@ -68,8 +89,8 @@ class OnlinePoseOptimizer:
         self.joints_task.configure("joints", "soft", g.joints.weight)
         self.hold_task = self.solver.add_joints_task()  # w_d ||B qdot||^2
         self.hold_task.configure("regularization", "soft", spec.regularization)
-        self.pelvis_task = self.solver.add_position_task(robot.spec.base_link if robot.spec
-                                                         else "pelvis", np.zeros(3))
+        self.base_frame = robot.spec.base_link if robot.spec else "pelvis"
+        self.pelvis_task = self.solver.add_position_task(self.base_frame, np.zeros(3))
         self.pelvis_task.configure("pelvis", "soft", g.pelvis_position.weight)
         self.com_task = self.solver.add_com_task(np.zeros(3))
         self.com_task.configure("com", "soft", g.com_position.weight)
@@ -78,6 +99,9 @@ class OnlinePoseOptimizer:
         self.torso_task.configure("torso", "soft", g.torso_orientation.weight)
         self.torso_frame = torso
         self.point_tasks: dict[str, tuple[placo.PositionTask, placo.OrientationTask | None]] = {}
+        # (name, priority, weight) last given to each point task's configure(): re-sending the
+        # same values every tick is a no-op that costs a Boost.Python call and a string
+        self._configured: dict[int, tuple[str, str, float]] = {}
         self.q = robot.neutral()
         self.qdot = np.zeros(robot.nv)
         self.fallbacks = 0
@@ -93,6 +117,13 @@ class OnlinePoseOptimizer:
     def _gains(self, name: str) -> TaskGainSpec:
         return getattr(self.spec.tasks, name)
 
+    def _configure(self, task: placo.Task, name: str, priority: str, weight: float) -> None:
+        """task.configure(name, priority, weight), skipped when nothing would change."""
+        setting = (name, priority, weight)
+        if self._configured.get(id(task)) != setting:
+            task.configure(name, priority, weight)
+            self._configured[id(task)] = setting
+
     def _point_task(self, frame: str, target: PointTarget):
         if frame not in self.point_tasks:
             position = self.solver.add_position_task(frame, target.position)
@@ -106,11 +137,12 @@ class OnlinePoseOptimizer:
 
     def _set_active(self, reference: Reference) -> None:
         """Enable the tasks of the reference's points, disable the others (weight 0)."""
+        points = reference.points
         for frame, (position, orientation) in self.point_tasks.items():
-            if frame not in reference.points:
-                position.configure(frame, "soft", 0.0)
+            if frame not in points:
+                self._configure(position, frame, "soft", 0.0)
                 if orientation is not None:
-                    orientation.configure(frame + "_orientation", "soft", 0.0)
+                    self._configure(orientation, frame + "_orientation", "soft", 0.0)
 
     def step(self, reference: Reference, base_position: np.ndarray,
              base_orientation_xyzw: np.ndarray, base_velocity: np.ndarray,
@@ -127,7 +159,7 @@ class OnlinePoseOptimizer:
         """
         dt = self.dt
         q = self.q
-        measured_pelvis = np.asarray(base_position)
+        measured_pelvis = np.asarray(base_position, dtype=float)
         if self.spec.base_feedback == "reset":
             q[:3] = base_position
             q[3:7] = base_orientation_xyzw
@@ -141,40 +173,39 @@ class OnlinePoseOptimizer:
         self.wrapper.state.q = q
         self.wrapper.update_kinematics()
 
-        def target(gain: TaskGainSpec, x: np.ndarray, xd: np.ndarray, xdot: np.ndarray,
-                   xdot_d: np.ndarray) -> np.ndarray:
-            return x + dt * (gain.kp * (xd - x) + gain.kd * (xdot_d - xdot))
-
         g = self.spec.tasks
-        # joints
+        # joints (Python floats in the dictionaries: the same values, converted faster)
         theta = q[7:]
-        self.joints_task.set_joints(dict(zip(robot.joint_names, target(
-            g.joints, theta, reference.joints, v[6:], reference.joint_velocities), strict=True)))
-        self.hold_task.set_joints(dict(zip(robot.joint_names, theta, strict=True)))
+        names = robot.joint_names
+        self.joints_task.set_joints(dict(zip(names, _target(
+            dt, g.joints, theta, reference.joints, v[6:], reference.joint_velocities).tolist(),
+            strict=True)))
+        self.hold_task.set_joints(dict(zip(names, theta.tolist(), strict=True)))
         # pelvis
-        base_frame = robot.spec.base_link if robot.spec else "pelvis"
+        base_frame = self.base_frame
         jac = robot.jacobian(base_frame)
         # the pelvis task closes the loop on the estimated pelvis: its error is measured, its
         # correction moves the internal model (and so the joints)
-        self.pelvis_task.target_world = q[:3] + dt * (
-            g.pelvis_position.kp * (reference.pelvis - measured_pelvis)
-            + g.pelvis_position.kd * (reference.pelvis_velocity - jac[:3] @ v))
+        gain = g.pelvis_position
+        self.pelvis_task.target_world = _pd3(
+            dt, gain.kp, gain.kd, q[:3], np.asarray(reference.pelvis, dtype=float),
+            measured_pelvis, np.asarray(reference.pelvis_velocity, dtype=float), jac[:3] @ v)
         # CoM: the model's, or shifted by how far the estimated pelvis is from the model's
         # (the body moves rigidly with its base to first order), which closes the loop on the
         # physical CoM with the CoM task's gain instead of the pelvis task's small weight
         com = robot.com()
         measured_com = com + (measured_pelvis - q[:3]) if self.spec.com_feedback == "estimate" \
             else com
-        self.com_task.target_world = com + dt * (
-            g.com_position.kp * (reference.com - measured_com)
-            + g.com_position.kd * (reference.com_velocity - robot.com_jacobian() @ v))
+        gain = g.com_position
+        self.com_task.target_world = _pd3(
+            dt, gain.kp, gain.kd, com, np.asarray(reference.com, dtype=float), measured_com,
+            np.asarray(reference.com_velocity, dtype=float), robot.com_jacobian() @ v)
         # torso orientation: rotate by dt (kp log(R_d R^T) - kd omega)
         gain = g.torso_orientation
         r_now = robot.rotation(self.torso_frame)
         # measured torso orientation: the IMU's pelvis orientation and the model's back joints
-        base_link = robot.spec.base_link if robot.spec else "pelvis"
         r_measured = rotation_from_quat(base_orientation_xyzw) @ (
-            robot.rotation(base_link).T @ r_now)
+            robot.rotation(base_frame).T @ r_now)
         omega = robot.jacobian(self.torso_frame)[3:] @ v
         rate = gain.kp * pin.log3(reference.torso_rotation @ r_measured.T) - gain.kd * omega
         self.torso_task.R_world_frame = pin.exp3(dt * rate) @ r_now
@@ -185,17 +216,19 @@ class OnlinePoseOptimizer:
             gain = self._gains("foot_position" if point.rotation is not None else point.gains)
             jac = robot.jacobian(frame)
             x = robot.position(frame)
-            position.target_world = target(gain, x, point.position, jac[:3] @ v, point.velocity)
+            position.target_world = _pd3(dt, gain.kp, gain.kd, x,
+                                         np.asarray(point.position, dtype=float), x,
+                                         np.asarray(point.velocity, dtype=float), jac[:3] @ v)
             priority = "hard" if frame in support else "soft"
-            position.configure(frame, priority, gain.weight)
+            self._configure(position, frame, priority, gain.weight)
             if orientation is not None:
                 if point.rotation is not None:
                     r_now = robot.rotation(frame)
                     rate = gain.kp * pin.log3(point.rotation @ r_now.T) - gain.kd * (jac[3:] @ v)
                     orientation.R_world_frame = pin.exp3(dt * rate) @ r_now
-                    orientation.configure(frame + "_orientation", priority, gain.weight)
+                    self._configure(orientation, frame + "_orientation", priority, gain.weight)
                 else:
-                    orientation.configure(frame + "_orientation", "soft", 0.0)
+                    self._configure(orientation, frame + "_orientation", "soft", 0.0)
         if self.avoidance is not None:
             self.avoidance.update(measured_pelvis - q[:3], touching, dt)
         try:
@@ -207,9 +240,9 @@ class OnlinePoseOptimizer:
                     position, orientation = self.point_tasks[frame]
                     weight = self._gains("foot_position" if reference.points[frame].rotation
                                          is not None else reference.points[frame].gains).weight
-                    position.configure(frame, "soft", weight)
+                    self._configure(position, frame, "soft", weight)
                     if orientation is not None and reference.points[frame].rotation is not None:
-                        orientation.configure(frame + "_orientation", "soft", weight)
+                        self._configure(orientation, frame + "_orientation", "soft", weight)
             self.wrapper.state.q = q
             self.wrapper.update_kinematics()
             self.solver.solve(True)

@@ -287,7 +287,7 @@ class ReferenceGenerator:
     def hold(self, k: int) -> tuple[Reference, list[str], set[str]]:
         pose = self.poses[k]
         points = {c.frame: self._target(pose, c.frame, c.kind) for c in pose.contacts.values()}
-        z = np.zeros_like(pose.q[7:])
+        z = np.zeros(len(pose.q) - 7, pose.q.dtype)  # np.zeros_like(pose.q[7:]), cheaper
         self._shift(points)
         self.planted = set()
         self.unload = {}
@@ -428,7 +428,9 @@ class ReferenceGenerator:
             # only restore a contact that is being lost (press down, never lift): raising a
             # foot because it carries less than its share would undo a weight shift
             error = max(desired.get(foot, 0.0) - self.foot_forces.get(foot, 0.0), 0.0)
-            offset = self.offsets.get(frame, np.zeros(3))
+            offset = self.offsets.get(frame)
+            if offset is None:
+                offset = np.zeros(3)
             step = -ADMITTANCE * error * dt * normal
             along = float(normal @ (offset + step))
             if -ADMITTANCE_RANGE <= along <= ADMITTANCE_RANGE:

@@ -47,8 +47,10 @@ class Servo:
                 airborne_feet: set[str] = frozenset()) -> np.ndarray:
         """Joint torques; `airborne_feet` get light ankle damping (a light foot rings with the
         stance damping), `compliant_feet` the soft-touchdown law."""
-        kp, kd, kf = self.gains.kp.copy(), self.gains.kd.copy(), self.gains.kf.copy()
-        target = tau_d.copy()
+        kp, kd, kf = self.gains.kp, self.gains.kd, self.gains.kf
+        target = tau_d
+        if airborne_feet or compliant_feet:  # per-tick gains: copies, the robot's stay intact
+            kp, kd, kf, target = kp.copy(), kd.copy(), kf.copy(), tau_d.copy()
         for foot in airborne_feet:
             ankle = self._ankles.get(foot)
             if ankle is not None:

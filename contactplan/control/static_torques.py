@@ -77,27 +77,23 @@ class StaticTorques:
         # equilibrium as a very stiff soft constraint: off the support's edge (a weight shift
         # under way) this still returns the best-balancing forces instead of failing
         problem.add_constraint(_expr(base, -gravity[:6]) == 0).configure("soft", 1e4)
-        rows_low, rows_up, rows_t, bounds = [], [], [], []
         scale = scales or {}
-        for k, point in enumerate(points):
-            n, u, v = 3 * k, 3 * k + 1, 3 * k + 2
-            row = np.zeros(3 * m)
-            row[n] = -1.0
-            rows_low.append(row.copy())
-            share = scale.get(point["contact"], 1.0)
-            bounds.append(share * max(point["force_min"], floor.get(id(point), 0.0)))
-            row[n] = 1.0
-            rows_up.append(row.copy())
-            for t in (u, v):
-                for sign in (1.0, -1.0):
-                    r = np.zeros(3 * m)
-                    r[t], r[n] = sign, -point["mu"]
-                    rows_t.append(r)
-        a = np.vstack(rows_low + rows_up + rows_t)
+        bounds = [scale.get(point["contact"], 1.0)
+                  * max(point["force_min"], floor.get(id(point), 0.0)) for point in points]
+        # rows: -f_n <= -bound (m), f_n <= force_max (m), then per point +-f_u, +-f_v <= mu f_n
+        a = np.zeros((6 * m, 3 * m))
+        idx = np.arange(m)
+        a[idx, 3 * idx] = -1.0
+        a[m + idx, 3 * idx] = 1.0
+        friction = 2 * m + 4 * idx
+        mu = np.array([float(point["mu"]) for point in points])
+        for j, (axis, sign) in enumerate(((1, 1.0), (1, -1.0), (2, 1.0), (2, -1.0))):
+            a[friction + j, 3 * idx + axis] = sign
+            a[friction + j, 3 * idx] = -mu
         b = np.concatenate([np.array(bounds),
                             -np.array([p["force_max"] * scale.get(p["contact"], 1.0)
                                        for p in points]),
-                            np.zeros(len(rows_t))])
+                            np.zeros(4 * m)])
         problem.add_constraint(_expr(a, b) <= 0)
         # joint torques within the effort limits (soft, stiff): never plan loads the actuators
         # cannot carry, e.g. an elbow leaning on a bar

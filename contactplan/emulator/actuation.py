@@ -32,6 +32,7 @@ class TorqueActuators:
         self.body = body
         self.indices = [int(i) for i in indices]
         self.effort = np.asarray(effort, dtype=float)
+        self._lower = -self.effort  # clip bounds, negated once
         self.command = np.zeros(len(self.indices))  # as written, before clipping
         self.applied = np.zeros(len(self.indices))  # clipped, what the joints receive
         self.clipped = np.zeros(len(self.indices), dtype=bool)
@@ -53,7 +54,7 @@ class TorqueActuators:
         tau = np.asarray(torques, dtype=float)
         if tau.shape != self.effort.shape:
             raise ValueError(f"torques have shape {tau.shape}, expected {self.effort.shape}")
-        if not np.all(np.isfinite(tau)):
+        if not np.isfinite(tau).all():
             raise ValueError("torque command contains NaN or infinity")
         return tau
 
@@ -61,7 +62,9 @@ class TorqueActuators:
         """Store a new command; values beyond the effort limit saturate."""
         tau = self.check(torques)
         self.command = tau.copy()
-        self.applied = np.clip(tau, -self.effort, self.effort)
+        # np.clip's wrapper costs more than the two ufuncs it amounts to (finite values only:
+        # check() rejected NaN)
+        self.applied = np.minimum(np.maximum(tau, self._lower), self.effort)
         self.clipped = np.abs(tau) > self.effort
 
     def apply(self) -> None:

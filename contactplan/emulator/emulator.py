@@ -10,7 +10,9 @@ from __future__ import annotations
 
 import tempfile
 from collections import deque
-from dataclasses import dataclass, field
+from collections.abc import Callable
+from dataclasses import InitVar, dataclass
+from functools import partial
 from pathlib import Path
 from typing import Any
 
@@ -54,7 +56,11 @@ class ContactTruth:
 
 @dataclass(frozen=True)
 class Truth:
-    """What really happened: for logging and scoring, never for the controller."""
+    """What really happened: for logging and scoring, never for the controller.
+
+    `contacts` is grouped on first access, from the contact points of the instant the truth
+    was taken (a logger reads it on one tick in ten: the grouping is most of a truth read).
+    """
 
     time: float
     position: np.ndarray  # base URDF link frame origin, world [m]
@@ -63,13 +69,58 @@ class Truth:
     angular_velocity: np.ndarray  # world frame [rad/s]
     q: np.ndarray  # pinocchio convention [x, y, z, qx, qy, qz, qw, joints]
     v: np.ndarray  # pinocchio convention: base linear and angular velocity in base frame, dq
-    contacts: list[ContactTruth] = field(default_factory=list)
+    contact_list: InitVar[list[ContactTruth] | Callable[[], list[ContactTruth]] | None] = None
+
+    def __post_init__(
+        self, contact_list: list[ContactTruth] | Callable[[], list[ContactTruth]] | None
+    ) -> None:
+        object.__setattr__(self, "_contacts", contact_list if contact_list is not None else [])
+
+    @property
+    def contacts(self) -> list[ContactTruth]:
+        """Contacts grouped per (robot body, environment body)."""
+        contacts = self._contacts  # type: ignore[attr-defined]
+        if callable(contacts):
+            contacts = contacts()
+            object.__setattr__(self, "_contacts", contacts)
+        return contacts
 
 
 @dataclass(frozen=True)
 class _Foot:
     links: list[int]  # foot link and the frame links welded to it
     sole: int  # PyBullet link index of the sole frame (-1: the base)
+
+
+def group_contacts(
+    cs: ContactSet, body_of_link: dict[int, str], environment: dict[int, str]
+) -> list[ContactTruth]:
+    """Contact points summed per (robot body, environment body): `body_of_link` maps a robot
+    link index to its rigid body's name, `environment` a body id to its name."""
+    groups: dict[tuple[str, str], list[int]] = {}
+    for i, (link, body) in enumerate(zip(cs.link.tolist(), cs.body.tolist(), strict=True)):
+        key = (body_of_link[link], environment[body])
+        rows = groups.get(key)
+        if rows is None:
+            groups[key] = [i]
+        else:
+            rows.append(i)
+    out = []
+    for (link, body), rows in groups.items():
+        fn = cs.normal_force[rows]
+        total = float(fn.sum())
+        weights = fn / total if total > 0.0 else np.full(len(rows), 1.0 / len(rows))
+        out.append(
+            ContactTruth(
+                link=link,
+                body=body,
+                normal_force=total,
+                force=cs.force[rows].sum(axis=0),
+                position=weights @ cs.position[rows],
+                points=len(rows),
+            )
+        )
+    return out
 
 
 def load_spec(path: str | Path, model: type[RobotSpec] | type[EnvironmentSpec]) -> Any:
@@ -117,6 +168,8 @@ class Emulator:
             raise
         self.steps = 0
         self._contacts: ContactSet | None = None
+        self._joints_at = -1  # step of the cached joint state (_joint_state)
+        self._joints: tuple[np.ndarray, np.ndarray] = (np.zeros(0), np.zeros(0))
         self._refresh_base()
         self._base_at_collision = (self._base_pose[0], self._base_rotation)
         self.imu.update(self._base_velocity, self.dt)
@@ -166,6 +219,7 @@ class Emulator:
         self._body_of_link = self.robot.rigid_body_names()
         self._link_names = {i: n for n, i in self.robot.link_index.items()}
         self._soles = [f.sole for f in self.feet.values()]
+        self._sole_links = [s for s in self._soles if s >= 0]
         self._foot_of_link = {
             link: k for k, foot in enumerate(self.feet.values()) for link in foot.links
         }
@@ -274,6 +328,7 @@ class Emulator:
         pos, orn = self._base_pose
         q_j, dq_j = self._joint_state()
         rt = self._base_rotation.T
+        cs = self._contact_set()
         return Truth(
             time=self.time,
             position=pos.copy(),
@@ -282,32 +337,12 @@ class Emulator:
             angular_velocity=self._base_omega.copy(),
             q=np.concatenate([pos, orn, q_j]),
             v=np.concatenate([rt @ self._base_velocity, rt @ self._base_omega, dq_j]),
-            contacts=self.contacts(),
+            contact_list=partial(group_contacts, cs, self._body_of_link, self.environment),
         )
 
     def contacts(self) -> list[ContactTruth]:
         """Contacts grouped per (robot body, environment body)."""
-        cs = self._contact_set()
-        groups: dict[tuple[str, str], list[int]] = {}
-        for i, (link, body) in enumerate(zip(cs.link, cs.body, strict=True)):
-            key = (self._body_of_link[int(link)], self.environment[int(body)])
-            groups.setdefault(key, []).append(i)
-        out = []
-        for (link, body), rows in groups.items():
-            fn = cs.normal_force[rows]
-            total = float(fn.sum())
-            weights = fn / total if total > 0.0 else np.full(len(rows), 1.0 / len(rows))
-            out.append(
-                ContactTruth(
-                    link=link,
-                    body=body,
-                    normal_force=total,
-                    force=cs.force[rows].sum(axis=0),
-                    position=weights @ cs.position[rows],
-                    points=len(rows),
-                )
-            )
-        return out
+        return group_contacts(self._contact_set(), self._body_of_link, self.environment)
 
     def link_poses(self) -> dict[str, Pose]:
         """World pose (position, quaternion xyzw) of every URDF link frame, for /tf."""
@@ -444,19 +479,28 @@ class Emulator:
     # -- internals -----------------------------------------------------------------------------
 
     def _joint_state(self) -> tuple[np.ndarray, np.ndarray]:
+        """Joint positions and velocities now (fresh arrays; PyBullet is asked once per step:
+        the sensor read and the ground truth of one tick share the query)."""
         if not self.actuators.indices:
             return np.zeros(0), np.zeros(0)
-        states = p.getJointStates(
-            self.robot.body, self.actuators.indices, physicsClientId=self._cid
-        )
-        return np.array([s[0] for s in states]), np.array([s[1] for s in states])
+        if self._joints_at != self.steps:
+            states = p.getJointStates(
+                self.robot.body, self.actuators.indices, physicsClientId=self._cid
+            )
+            self._joints = (
+                np.array([s[0] for s in states]),
+                np.array([s[1] for s in states]),
+            )
+            self._joints_at = self.steps
+        return self._joints[0].copy(), self._joints[1].copy()
 
     def _refresh_base(self) -> None:
         """Cache the base link pose and the velocity of its origin (PyBullet gives the COM's)."""
         body, cid = self.robot.body, self._cid
         com, com_orn = p.getBasePositionAndOrientation(body, physicsClientId=cid)
-        self._base_pose = self.robot.link_pose_from_inertial(com, com_orn)
-        self._base_rotation = quat_matrix(self._base_pose[1])
+        position, orientation, rotation = self.robot.link_frame_from_inertial(com, com_orn)
+        self._base_pose = (position, orientation)
+        self._base_rotation = rotation
         v_com, omega = p.getBaseVelocity(body, physicsClientId=cid)
         self._base_omega = np.array(omega)
         self._base_velocity = np.array(v_com) + cross(
@@ -477,7 +521,7 @@ class Emulator:
         were found at, so moments about the sole are taken in one consistent geometry. A sole
         on the base uses the base pose kept from before the step for the same reason.
         """
-        links = [s for s in self._soles if s >= 0]
+        links = self._sole_links
         states = dict(
             zip(
                 links,
@@ -491,6 +535,7 @@ class Emulator:
                 origins.append(self._base_at_collision[0])
                 rotations.append(self._base_at_collision[1])
             else:
-                origins.append(states[sole][4])
-                rotations.append(quat_matrix(np.array(states[sole][5])))
+                state = states[sole]
+                origins.append(state[4])
+                rotations.append(quat_matrix(state[5]))
         return np.array(origins), np.array(rotations)

@@ -44,6 +44,8 @@ class ImuModel:
         self.rng = rng
         self._velocity: np.ndarray | None = None
         self.acceleration = np.zeros(3)  # world frame, of the base origin
+        self._gyro_bias = np.asarray(noise.imu_gyro_bias)  # converted once, added every read
+        self._accel_bias = np.asarray(noise.imu_accel_bias)
 
     def update(self, velocity_world: np.ndarray, dt: float) -> None:
         """Call after every physics step with the new base-origin velocity."""
@@ -62,8 +64,8 @@ class ImuModel:
                 quat, quat_from_rotvec(self.rng.normal(0.0, n.imu_orientation_sigma, 3))
             )
             quat /= np.linalg.norm(quat)
-        gyro = rotation.T @ omega_world + np.asarray(n.imu_gyro_bias)
-        accel = rotation.T @ (self.acceleration - GRAVITY) + np.asarray(n.imu_accel_bias)
+        gyro = rotation.T @ omega_world + self._gyro_bias
+        accel = rotation.T @ (self.acceleration - GRAVITY) + self._accel_bias
         if n.imu_gyro_sigma > 0.0:
             gyro = gyro + self.rng.normal(0.0, n.imu_gyro_sigma, 3)
         if n.imu_accel_sigma > 0.0:
@@ -93,7 +95,11 @@ class ContactSet:
             empty = np.zeros((0, 3))
             return cls(np.zeros(0, int), np.zeros(0, int), empty, np.zeros(0), empty.copy())
         a = np.array(
-            [(*cp[5], *cp[7], cp[9], cp[10], *cp[11], cp[12], *cp[13], cp[3], cp[2]) for cp in rows]
+            [
+                (*cp[5], *cp[7], cp[9], cp[10], *cp[11], cp[12], *cp[13], cp[3], cp[2])
+                for cp in rows
+            ],
+            dtype=float,
         )
         normal_force = a[:, 6]
         force = (
@@ -116,4 +122,7 @@ class ContactSet:
         f = select @ self.force
         tau = select @ cross(self.position, self.force) - cross(origins, f)
         # Row vectors times R are R^T v: world -> sensor frame, for f and tau at once.
-        return (np.stack([f, tau], axis=1) @ rotations).reshape(len(origins), 6)
+        wrench = np.empty((len(origins), 2, 3))  # np.stack([f, tau], axis=1), cheaper
+        wrench[:, 0] = f
+        wrench[:, 1] = tau
+        return (wrench @ rotations).reshape(len(origins), 6)

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
+from functools import cached_property
 from pathlib import Path
 
 import numpy as np
@@ -232,10 +233,23 @@ class RobotBody:
 
     def link_pose_from_inertial(self, com_pos: Sequence[float], com_orn: Sequence[float]) -> Pose:
         """Base link frame pose from the base inertial frame pose PyBullet reports."""
-        offset, inertial = self.base_inertial
-        orn = quat_multiply(np.asarray(com_orn), quat_conjugate(inertial))
-        orn /= np.linalg.norm(orn)
-        return np.asarray(com_pos) - quat_matrix(orn) @ offset, orn
+        position, orn, _ = self.link_frame_from_inertial(com_pos, com_orn)
+        return position, orn
+
+    def link_frame_from_inertial(
+        self, com_pos: Sequence[float], com_orn: Sequence[float]
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """`link_pose_from_inertial` plus the link frame's rotation matrix (computed anyway)."""
+        offset, _ = self.base_inertial
+        orn = quat_multiply(com_orn, self._inertial_conjugate)
+        orn /= np.sqrt(orn.dot(orn))  # what np.linalg.norm computes for a vector, minus its checks
+        rotation = quat_matrix(orn)
+        return np.asarray(com_pos) - rotation @ offset, orn, rotation
+
+    @cached_property
+    def _inertial_conjugate(self) -> np.ndarray:
+        """Inverse of the base inertial frame's rotation (constant; read every physics step)."""
+        return quat_conjugate(self.base_inertial[1])
 
     def place(self, q: np.ndarray) -> None:
         """Initial placement at a pinocchio configuration, at rest (never during a run)."""
