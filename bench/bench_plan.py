@@ -6,7 +6,8 @@ plans a temporary copy of the task whose sampled regions draw N points each (a r
 candidate count for a small task). ``load_task`` + ``plan_task`` run ``--repeat`` times per
 worker count, interleaved (1, 2, 1, 2, ...) so that a change in machine load hits both alike.
 The report gives each count's best and median wall time, the candidate stage
-(``planner._solve_all``: pool start, workers' set-up, every candidate) apart from the rest,
+(``planner._solve_all``: every candidate) apart from the rest, the wall time of each stage
+(candidates, support poses, path checks, via poses: `STAGES`),
 the CPU time of the process and its workers (CPU/wall near the worker count means the
 workers had the cores; near 1 with 2 workers means something else had the other core),
 the speed-up of the best runs, and whether every plan equals the first. Then
@@ -17,9 +18,10 @@ planner takes: cost arrays, no networkx graph). Timings are reported, not assert
 ``--baseline REV`` also plans the same task file with the code of git revision REV (``git
 archive`` of the repository into a temporary directory) or of a directory REV holding a
 ``contactplan`` package, in a subprocess with that code first on ``PYTHONPATH``, interleaved
-with the current code; it reports the ratios of wall and CPU times and whether both give the
-same candidates and sequence. The baseline's code must accept the task file (a revision
-older than a spec field the task uses cannot load it).
+with the current code; it reports the ratios of wall and CPU times, both codes' stages, and
+whether both give the same plan (every field but timings), candidates and sequence. The
+baseline's code must accept the task file (a revision older than a spec field the task uses
+cannot load it).
 """
 
 from __future__ import annotations
@@ -38,7 +40,7 @@ import sys
 import tarfile
 import tempfile
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -89,32 +91,45 @@ def _strip_timing(document: dict[str, Any]) -> dict[str, Any]:
     return clean
 
 
+STAGES = {  # planner function -> stage name in the report (wall time of each call)
+    "_solve_all": "candidates",
+    "candidate_support_poses": "supports",
+    "best_pose_sequence": "path checks",
+    "support_poses": "vias",
+}
+
+
 @dataclass
 class PlanRun:
     """One whole plan: wall time, the part spent in the candidate stage, the document."""
 
     wall: float  # load_task + plan_task [s]
-    candidates: float  # planner._solve_all: pool start, workers' set-up, every candidate [s]
+    candidates: float  # planner._solve_all: every candidate (and the pool's start) [s]
     cpu: float  # CPU time of this process and the workers [s]: what load cannot inflate
     document: dict[str, Any]
     feasible: bool
+    stages: dict[str, float] = field(default_factory=dict)  # wall per stage (STAGES) [s]
 
 
 def plan_once(task: Path, workers: int) -> PlanRun:
-    """Load and plan the task, timing the candidate stage (`planner._solve_all`) apart."""
-    stage: list[float] = []
-    solve_all = planner._solve_all
+    """Load and plan the task, timing the stages of `STAGES` apart (wall)."""
+    stages: dict[str, float] = {}
+    originals = {name: getattr(planner, name) for name in STAGES if hasattr(planner, name)}
 
-    def timed(*args: Any, **kwargs: Any) -> Any:
-        t0 = time.perf_counter()
-        try:
-            return solve_all(*args, **kwargs)
-        finally:
-            stage.append(time.perf_counter() - t0)
+    def timed(name: str, function: Any) -> Any:
+        def call(*args: Any, **kwargs: Any) -> Any:
+            t0 = time.perf_counter()
+            try:
+                return function(*args, **kwargs)
+            finally:
+                stage = STAGES[name]
+                stages[stage] = stages.get(stage, 0.0) + time.perf_counter() - t0
+        return call
 
     started = time.perf_counter()
     cpu_started = _cpu_seconds()
-    planner._solve_all = timed
+    for name, function in originals.items():
+        setattr(planner, name, timed(name, function))
     try:
         loaded = load_task(task)
         try:
@@ -123,9 +138,11 @@ def plan_once(task: Path, workers: int) -> PlanRun:
         except InfeasiblePlanError as error:
             document, feasible = error.document, False
     finally:
-        planner._solve_all = solve_all
+        for name, function in originals.items():
+            setattr(planner, name, function)
     wall = time.perf_counter() - started
-    return PlanRun(wall, sum(stage), _cpu_seconds() - cpu_started, document, feasible)
+    return PlanRun(wall, stages.get("candidates", 0.0), _cpu_seconds() - cpu_started, document,
+                   feasible, stages)
 
 
 def _cpu_seconds() -> float:
@@ -159,7 +176,7 @@ def plan_in_subprocess(code: Path, task: Path, workers: int, out: Path) -> PlanR
     if not Path(record["code"]).is_relative_to(code.resolve()):
         raise RuntimeError(f"the baseline ran {record['code']}, not the code in {code}")
     return PlanRun(record["wall"], record["candidates"], record["cpu"], record["document"],
-                   record["feasible"])
+                   record["feasible"], record.get("stages", {}))
 
 
 def _plan_once_to_file(task: Path, workers: int, out: Path) -> None:
@@ -170,6 +187,7 @@ def _plan_once_to_file(task: Path, workers: int, out: Path) -> None:
     run = plan_once(task, workers)
     out.write_text(json.dumps({
         "wall": run.wall, "candidates": run.candidates, "cpu": run.cpu, "feasible": run.feasible,
+        "stages": run.stages,
         "document": run.document, "code": str(Path(contactplan.__file__).resolve()),
     }, default=float))
 
@@ -177,6 +195,21 @@ def _plan_once_to_file(task: Path, workers: int, out: Path) -> None:
 def same_candidates(a: dict[str, Any], b: dict[str, Any]) -> bool:
     """Every candidate's record equal (timings aside)."""
     return _strip_timing(a)["phases"] == _strip_timing(b)["phases"]
+
+
+def plan_differences(a: dict[str, Any], b: dict[str, Any]) -> list[str]:
+    """The top-level fields in which two documents differ (timings aside, and the URDF path,
+    which is displayed relative to the working directory): [] for the same candidates,
+    sequence, support and via poses, path checks and costs."""
+    a, b = _strip_timing(a), _strip_timing(b)
+    return sorted(k for k in set(a) | set(b) if k != "robot_urdf" and a.get(k) != b.get(k))
+
+
+def stage_line(run: PlanRun) -> str:
+    """The stages' wall times of one run, and what is left (set-up, value iteration...)."""
+    parts = [f"{name} {run.stages[name]:.2f}" for name in STAGES.values() if name in run.stages]
+    rest = run.wall - sum(run.stages.values())
+    return ", ".join(parts + [f"rest {rest:.2f}"]) + " s"
 
 
 def candidate_time(document: dict[str, Any]) -> tuple[int, float]:
@@ -236,10 +269,17 @@ def report_baseline(revision: str, runs: dict[int, list[PlanRun]],
             f"{workers:7d} {old.wall:11.2f} {new.wall:10.2f} {old.wall / new.wall:8.2f}x "
             f"{old.cpu:15.2f} {new.cpu:14.2f} {old.cpu / new.cpu:9.2f}x"
         )
+    for workers in runs:
+        old = min(baseline[workers], key=lambda r: r.wall)
+        new = min(runs[workers], key=lambda r: r.wall)
+        print(f"  {workers} workers, stages (wall): baseline {stage_line(old)}")
+        print(f"  {workers} workers, stages (wall): current  {stage_line(new)}")
     first = runs[next(iter(runs))][0].document
     old_first = baseline[next(iter(baseline))][0].document
     print(
-        f"same candidates as the baseline (every record, timings aside): "
+        f"same plan as the baseline (every field, timings aside): "
+        f"{plan_differences(first, old_first) or True}; "
+        f"same candidates (every record, timings aside): "
         f"{same_candidates(first, old_first)}; same sequence: "
         f"{first.get('sequence') == old_first.get('sequence')} "
         f"(total cost {first.get('total_cost')} vs {old_first.get('total_cost')})"
@@ -332,6 +372,7 @@ def run(args: argparse.Namespace, task: Path) -> None:
                 f"{b.candidates:18.2f} {b.wall - b.candidates:7.2f} "
                 f"{b.cpu:7.2f} {b.cpu / b.wall:8.2f}"
             )
+            print(f"        stages (wall): {stage_line(b)}")
         if 1 in best and 2 in best:
             print(
                 f"speed-up 1 -> 2 workers (best runs): whole plan "

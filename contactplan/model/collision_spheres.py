@@ -26,11 +26,21 @@ class SphereSet:
     link: list[str]  # URDF link (geometry owner) of each sphere
     joints: list[int] = field(init=False, repr=False)  # the distinct joints carrying spheres
     joint_group: np.ndarray = field(init=False, repr=False)  # (N,) index into `joints`
+    joint_array: np.ndarray = field(init=False, repr=False)  # `joints` as an array
 
     def __post_init__(self) -> None:
         distinct, inverse = np.unique(np.asarray(self.joint, dtype=int), return_inverse=True)
         self.joints = [int(j) for j in distinct]
         self.joint_group = inverse.reshape(-1)
+        self.joint_array = np.asarray(self.joints)
+
+
+def joint_placements(robot: RobotModel, spheres: SphereSet) -> np.ndarray:
+    """(J, 4, 4) world placements of the joints carrying spheres (`spheres.joints` order), at
+    the robot's last `update`: the matrices pinocchio holds, one accessor call per joint
+    (`oMi.tolist()` hands out the placements without an indexing call each)."""
+    placements = robot.data.oMi.tolist()
+    return np.array([placements[j].homogeneous for j in spheres.joints])
 
 
 MAX_BOX_SPHERE_RADIUS = 0.08  # m: bounds what a box's edges stick out of its spheres
@@ -92,8 +102,10 @@ def robot_spheres(robot: RobotModel) -> SphereSet:
     return SphereSet(np.array(joints, dtype=int), np.array(centers), np.array(radii), links)
 
 
-def sphere_positions(robot: RobotModel, spheres: SphereSet) -> np.ndarray:
-    """World centres of the spheres at the robot's last `update`.
+def sphere_positions(robot: RobotModel, spheres: SphereSet,
+                     placements: np.ndarray | None = None) -> np.ndarray:
+    """World centres of the spheres at the robot's last `update` (`placements`: the
+    `joint_placements` at it, when the caller has them).
 
     One batched matrix-vector product over all spheres. The rotations are stacked
     column-major, as pinocchio hands them out one by one, so numpy makes the same BLAS call
@@ -101,10 +113,10 @@ def sphere_positions(robot: RobotModel, spheres: SphereSet) -> np.ndarray:
     (`sphere_positions_reference` is that per-sphere loop, kept for the tests).
     """
     joints, inverse = spheres.joints, spheres.joint_group
-    oMi = robot.data.oMi
     # one accessor call per joint (`homogeneous` holds the rotation and translation as they
     # are) instead of two, and two copies for all joints instead of two per joint
-    placements = np.array([oMi[j].homogeneous for j in joints])
+    if placements is None:
+        placements = joint_placements(robot, spheres)
     rotations = np.empty((len(joints), 3, 3)).transpose(0, 2, 1)  # column-major 3 x 3 blocks
     rotations[...] = placements[:, :3, :3]
     translations = placements[:, :3, 3]
@@ -123,8 +135,10 @@ def sphere_positions_reference(robot: RobotModel, spheres: SphereSet) -> np.ndar
 
 
 def sphere_jacobians(robot: RobotModel, spheres: SphereSet, positions: np.ndarray,
-                     rows: np.ndarray | None = None) -> np.ndarray:
-    """(N, 3, nv) translation Jacobians of the sphere centres (only `rows` if given).
+                     rows: np.ndarray | None = None, placements: np.ndarray | None = None
+                     ) -> np.ndarray:
+    """(N, 3, nv) translation Jacobians of the sphere centres (only `rows` if given;
+    `placements`: the `joint_placements` at the last `update`, when the caller has them).
 
     J = J_lin - [r]x J_ang per sphere (r from its joint origin), with one joint Jacobian per
     distinct joint and one batched product; the same BLAS product per sphere as the loop in
@@ -138,11 +152,13 @@ def sphere_jacobians(robot: RobotModel, spheres: SphereSet, positions: np.ndarra
     groups = spheres.joint_group[index]
     present = np.zeros(len(spheres.joints), dtype=bool)
     present[groups] = True
-    joints = np.asarray(spheres.joints)[present]
+    joints = spheres.joint_array[present]
     group = (np.cumsum(present) - 1)[groups]
-    jacobians = np.array([pin.getJointJacobian(robot.model, robot.data, int(j), LWA)
-                          for j in joints])
-    origins = np.array([robot.data.oMi[int(j)].translation for j in joints])
+    model, data = robot.model, robot.data
+    jacobians = np.array([pin.getJointJacobian(model, data, j, LWA) for j in joints.tolist()])
+    if placements is None:
+        placements = joint_placements(robot, spheres)
+    origins = placements[present, :3, 3]  # the joints' translations, as pinocchio holds them
     r = positions[index] - origins[group]
     skew = np.zeros((len(index), 3, 3))  # pin.skew, entry by entry
     skew[:, 0, 1], skew[:, 0, 2] = -r[:, 2], r[:, 1]

@@ -42,6 +42,7 @@ from __future__ import annotations
 import threading
 from collections.abc import Collection, Iterable, Sequence
 from dataclasses import dataclass, field
+from functools import cached_property
 from typing import Literal
 
 import numpy as np
@@ -307,10 +308,10 @@ def _box_gradient(local: FloatArray, half: FloatArray) -> FloatArray:
     """
     q = np.abs(local) - half
     outside = np.maximum(q, 0.0)
-    out_norm = np.linalg.norm(outside, axis=-1)
+    out_norm = np.sqrt(np.add.reduce(outside * outside, axis=-1))  # what np.linalg.norm does
     sign = np.where(local >= 0.0, 1.0, -1.0)
     positive = (out_norm > 0.0)[:, None]
-    grad_out = np.divide(sign * outside, out_norm[:, None], out=np.zeros_like(local),
+    grad_out = np.divide(sign * outside, out_norm[:, None], out=np.zeros(local.shape),
                          where=positive)
     axis = np.argmax(q, axis=-1)
     grad_in = sign[np.arange(len(axis)), axis][:, None] * _EYE[axis]
@@ -339,22 +340,24 @@ def _cylinder_gradient(
     """
     rho = np.sqrt(x * x + y * y)
     round_ = rho > 0.0
-    rx = np.divide(x, rho, out=np.ones_like(rho), where=round_)  # (1, 0, 0) on the axis
-    ry = np.divide(y, rho, out=np.zeros_like(rho), where=round_)
-    az = np.where(z >= 0.0, 1.0, -1.0)
+    k = len(x)
+    # the three components at once: radial = (rx, ry, 0), axial = (0, 0, az), every element
+    # computed by the same operations as one component at a time (0.0 for the absent terms)
+    radial = np.zeros((k, 3))
+    radial[:, 0] = 1.0  # (1, 0, 0) on the axis
+    np.divide(x, rho, out=radial[:, 0], where=round_)
+    np.divide(y, rho, out=radial[:, 1], where=round_)
+    axial = np.zeros((k, 3))
+    axial[:, 2] = np.where(z >= 0.0, 1.0, -1.0)
     a = rho - radius
     b = np.abs(z) - half_length
     oa, ob = np.maximum(a, 0.0), np.maximum(b, 0.0)
     out_norm = np.hypot(oa, ob)
-    positive = out_norm > 0.0
-    radial_side = a >= b
-    grad = np.empty((len(x), 3))
-    for i, (radial, axial) in enumerate(((rx, 0.0), (ry, 0.0), (0.0, az))):
-        grad_out = np.divide(oa * radial + ob * axial, out_norm, out=np.zeros_like(rho),
-                             where=positive)
-        grad_in = np.where(radial_side, radial, axial)
-        grad[:, i] = np.where(positive, grad_out, grad_in)
-    return grad
+    positive = (out_norm > 0.0)[:, None]
+    grad_out = np.divide(oa[:, None] * radial + ob[:, None] * axial, out_norm[:, None],
+                         out=np.zeros((k, 3)), where=positive)
+    grad_in = np.where((a >= b)[:, None], radial, axial)
+    return np.where(positive, grad_out, grad_in)
 
 
 def _sphere_gradient(x: FloatArray, y: FloatArray, z: FloatArray) -> FloatArray:
@@ -386,20 +389,33 @@ class NearestBodies:
     environment: Environment
     distance: FloatArray
     """(N,) smallest signed distance to any considered body, minus the sphere radius [m]."""
-    column: NDArray[np.intp]
-    """(N,) nearest body as an index into `distance_names` (meaningless where inf)."""
+    pairs: FloatArray
+    """(M, N) distance of each (body, sphere) pair that could be the nearest (else inf)."""
     local: FloatArray
     """(bodies, N, 3) body-frame coordinates, valid for each sphere's nearest body."""
+
+    @cached_property
+    def column(self) -> NDArray[np.intp]:
+        """(N,) nearest body as an index into `distance_names` (meaningless where inf)."""
+        if not len(self.pairs):  # nothing to be near
+            return np.zeros(len(self.distance), dtype=np.intp)
+        return np.argmin(self.pairs, axis=0)
+
+    def columns(self, rows: NDArray[np.intp]) -> NDArray[np.intp]:
+        """`column[rows]`, for a few rows without the argmin over every sphere."""
+        if "column" in self.__dict__ or not len(self.pairs):
+            return self.column[rows]
+        return np.argmin(self.pairs[:, rows], axis=0)
 
     def gradient(self, rows: ArrayLike | None = None) -> FloatArray:
         """(K, 3) gradients of `distance` for `rows` (default: every sphere); zero where inf."""
         env = self.environment
         index = np.arange(len(self.distance)) if rows is None else np.asarray(rows, dtype=np.intp)
-        best = self.column[index]
-        ok = np.isfinite(self.distance[index])
         grad = np.zeros((len(index), 3))
         if not len(env._column_kind):  # nothing to be near
             return grad
+        best = self.columns(index)
+        ok = np.isfinite(self.distance[index])
         kind = env._column_kind[best]  # shape batch of the nearest body, len(batches) = ground
         if not ok.all():
             kind[~ok] = -1
@@ -488,6 +504,7 @@ class Environment:
             [k for k, b in enumerate(self._batches.values()) for _ in b.names]
             + [len(self._batches)] * (self.ground_height is not None), dtype=np.intp)
         self._skip_cache: dict[int, tuple[NDArray[np.bool_], FloatArray, NDArray[np.bool_]]] = {}
+        self._batch_edges = np.cumsum([0] + [len(b.names) for b in batches])  # column ranges
         self.distance_names: list[str] = [n for b in self._batches.values() for n in b.names]
         """Column order of `body_distances` (bodies by shape, then `ground`)."""
         if self.ground_height is not None:
@@ -651,15 +668,16 @@ class Environment:
         of `body_distances`, so both give the same nearest distances to the last bit. The
         body-frame coordinates kept for `gradient` are valid for each sphere's nearest body.
         """
-        p = np.atleast_2d(np.asarray(points, dtype=float))
+        p = points
+        if not (type(p) is np.ndarray and p.dtype == np.float64 and p.ndim == 2):
+            p = np.atleast_2d(np.asarray(points, dtype=float))
         n = len(p)
         r = np.asarray(radii, dtype=float)
         if r.shape not in ((), (n,)):
             r = np.broadcast_to(r, (n,))  # raises on a wrong count
         m = len(self.distance_names)
         if m == 0:
-            return NearestBodies(self, np.full(n, np.inf), np.zeros(n, dtype=np.intp),
-                                 np.zeros((0, n, 3)))
+            return NearestBodies(self, np.full(n, np.inf), np.zeros((0, n)), np.zeros((0, n, 3)))
         bodies = len(self._all_bodies.names)
         d = np.full((m, n), np.inf)  # transposed: reductions over bodies run along rows
         local = np.empty((bodies, n, 3))
@@ -669,8 +687,9 @@ class Environment:
                 d[bodies, excluded[:, bodies]] = np.inf
         if bodies:
             self._nearest_bodies(p, excluded, d, local)
-        best = np.argmin(d, axis=0)
-        return NearestBodies(self, d[best, np.arange(n)] - r, best, local)
+        # the smallest value of each column is the one at its argmin: the nearest bodies
+        # themselves (`column`) are found only if asked for
+        return NearestBodies(self, d.min(axis=0) - r, d, local)
 
     def _skipped(self, excluded: NDArray[np.bool_], n: int
                  ) -> tuple[FloatArray, NDArray[np.bool_]]:
@@ -745,9 +764,9 @@ class Environment:
             + offset[:, 2:3] * rotation[:, 2]
         dist = np.empty(len(pairs))
         start = 0
-        for shape, batch in self._batches.items():
+        edges = np.searchsorted(cols, self._batch_edges).tolist()  # each batch's pair slice
+        for (shape, batch), lo, hi in zip(self._batches.items(), edges, edges[1:], strict=False):
             stop = start + len(batch.names)
-            lo, hi = np.searchsorted(cols, (start, stop))
             if hi > lo:
                 b = cols[lo:hi] - start
                 part = xyz[lo:hi]

@@ -19,6 +19,7 @@ from typing import Any
 import numpy as np
 
 from contactplan import __version__
+from contactplan.plan import evaluate as _evaluate
 from contactplan.plan.candidates import (
     CandidateDescriptor,
     nominal_configurations,
@@ -74,8 +75,18 @@ class InfeasiblePlanError(Exception):
         super().__init__("; ".join(lines))
 
 
+def _pool(ctx: Context, workers: int) -> ProcessPoolExecutor:
+    """The process pool of a plan: forked workers inherit the imported modules and the
+    parent's models (adopt_context). One pool serves every parallel stage (candidates,
+    support poses, via poses), so the workers are forked once."""
+    context = multiprocessing.get_context("fork")
+    return ProcessPoolExecutor(workers, mp_context=context, initializer=adopt_context,
+                               initargs=(ctx,))
+
+
 def _solve_all(loaded: LoadedTask, descriptors: list[CandidateDescriptor], workers: int,
-               progress: Progress | None, ctx: Context | None = None) -> list[dict[str, Any]]:
+               progress: Progress | None, ctx: Context | None = None,
+               pool: ProcessPoolExecutor | None = None) -> list[dict[str, Any]]:
     total = len(descriptors)
     results: list[dict[str, Any]] = []
     ctx = ctx or Context.from_task(loaded)
@@ -85,16 +96,18 @@ def _solve_all(loaded: LoadedTask, descriptors: list[CandidateDescriptor], worke
             if progress:
                 progress(i + 1, total)
         return results
-    # fork: workers inherit the imported modules and the parent's models (adopt_context).
     # One candidate per task: candidates take from 1 to 100 QP iterations, so larger chunks
     # leave one worker with a long tail; a task costs well under a millisecond of IPC.
-    context = multiprocessing.get_context("fork")
-    with ProcessPoolExecutor(workers, mp_context=context, initializer=adopt_context,
-                             initargs=(ctx,)) as pool:
+    own = pool is None
+    pool = pool or _pool(ctx, workers)
+    try:
         for i, record in enumerate(pool.map(evaluate_in_worker, descriptors, chunksize=1)):
             results.append(record)
             if progress:
                 progress(i + 1, total)
+    finally:
+        if own:
+            pool.shutdown()
     return results
 
 
@@ -125,7 +138,19 @@ def plan_task(loaded: LoadedTask, workers: int | None = None,
     nominals = nominal_configurations(loaded, ctx.robot)
     descriptors = [d for p in range(len(loaded.task.phases))
                    for d in phase_candidates(loaded, ctx.env, p, nominals[p])]
-    records = _solve_all(loaded, descriptors, workers, progress, ctx)
+    pool = _pool(ctx, workers) if workers > 1 and len(descriptors) > 1 else None
+    try:
+        return _plan(loaded, ctx, descriptors, workers, progress, pool, started)
+    finally:
+        if pool is not None:
+            pool.shutdown()
+
+
+def _plan(loaded: LoadedTask, ctx: Context, descriptors: list[CandidateDescriptor],
+          workers: int, progress: Progress | None, pool: ProcessPoolExecutor | None,
+          started: float) -> tuple[dict[str, Any], list[PhaseReport]]:
+    """`plan_task` with its models, candidates and process pool (None: serial)."""
+    records = _solve_all(loaded, descriptors, workers, progress, ctx, pool)
     by_phase: list[list[dict[str, Any]]] = [[] for _ in loaded.task.phases]
     for d, record in zip(descriptors, records, strict=True):
         by_phase[d.phase].append(record)
@@ -157,7 +182,7 @@ def plan_task(loaded: LoadedTask, workers: int | None = None,
     if any(r.feasible == 0 for r in reports):
         document["planning_time"] = time.perf_counter() - started
         raise InfeasiblePlanError(reports, document)
-    supports = candidate_support_poses(loaded, descriptors, by_phase, ctx, workers)
+    supports = candidate_support_poses(loaded, descriptors, by_phase, ctx, workers, pool)
     unsupported = _unsupported_phases(loaded, by_phase, supports)
     if unsupported:
         document["planning_time"] = time.perf_counter() - started
@@ -170,7 +195,7 @@ def plan_task(loaded: LoadedTask, workers: int | None = None,
         document["planning_time"] = time.perf_counter() - started
         raise InfeasiblePlanError(reports, document, disconnection(loaded, by_phase)) from None
     document["transitions"] = support_poses(loaded, descriptors, by_phase, sequence, ctx,
-                                            supports)
+                                            supports, pool)
     document["sequence"] = sequence
     document["total_cost"] = total
     document["value_iteration_sweeps"] = sweeps
@@ -182,7 +207,8 @@ def plan_task(loaded: LoadedTask, workers: int | None = None,
 
 def candidate_support_poses(loaded: LoadedTask, descriptors: list[CandidateDescriptor],
                             by_phase: list[list[dict[str, Any]]], ctx: Context,
-                            workers: int = 1) -> dict[str, dict[str, Any]]:
+                            workers: int = 1, pool: ProcessPoolExecutor | None = None
+                            ) -> dict[str, dict[str, Any]]:
     """The support pose of every feasible candidate whose phase's transition lifts contacts.
 
     A pose the robot cannot leave is no use in the sequence: a candidate whose support pose
@@ -200,10 +226,13 @@ def candidate_support_poses(loaded: LoadedTask, descriptors: list[CandidateDescr
     if workers <= 1 or len(jobs) <= 1:
         solved = [support_pose(ctx, *job) for _, job in jobs]
     else:
-        context = multiprocessing.get_context("fork")
-        with ProcessPoolExecutor(workers, mp_context=context, initializer=adopt_context,
-                                 initargs=(ctx,)) as pool:
+        own = pool is None
+        pool = pool or _pool(ctx, workers)
+        try:
             solved = list(pool.map(support_in_worker, [job for _, job in jobs], chunksize=1))
+        finally:
+            if own:
+                pool.shutdown()
     out: dict[str, dict[str, Any]] = {}
     for (record, _), support in zip(jobs, solved, strict=True):
         out[record["id"]] = support
@@ -228,12 +257,16 @@ def _unsupported_phases(loaded: LoadedTask, by_phase: list[list[dict[str, Any]]]
 def support_poses(loaded: LoadedTask, descriptors: list[CandidateDescriptor],
                   by_phase: list[list[dict[str, Any]]], sequence: list[str],
                   ctx: Context | None = None,
-                  supports: dict[str, dict[str, Any]] | None = None) -> list[dict[str, Any]]:
-    """For each transition that lifts contacts, the pose balanced without them."""
+                  supports: dict[str, dict[str, Any]] | None = None,
+                  pool: ProcessPoolExecutor | None = None) -> list[dict[str, Any]]:
+    """For each transition that lifts contacts, the pose balanced without them; and the via
+    poses of its moves. The moves are independent once the sequence is chosen, so with a
+    `pool` they are checked (and their via poses solved) in parallel, gathered in order."""
     transitions = {t.from_: t for t in loaded.task.transitions}
     by_id = {f"{loaded.task.phases[d.phase].name}/{d.index}": d for d in descriptors}
     records = {r["id"]: r for layer in by_phase for r in layer}
     out = []
+    jobs = []
     for k, node in enumerate(sequence[:-1]):
         phase = loaded.task.phases[k]
         transition = transitions.get(phase.name)
@@ -244,11 +277,45 @@ def support_poses(loaded: LoadedTask, descriptors: list[CandidateDescriptor],
         if moving:
             entry["support_pose"] = (supports or {}).get(node) or support_pose(
                 ctx, by_id[node], records[node]["q"], moving)
-        entry["via_poses"] = via_poses(loaded, ctx, by_id[node], by_id[sequence[k + 1]],
-                                       records[node]["q"], records[sequence[k + 1]]["q"],
-                                       entry["support_pose"])
+        jobs.append(transition_moves(loaded, by_id[node], by_id[sequence[k + 1]],
+                                     records[node]["q"], records[sequence[k + 1]]["q"],
+                                     entry["support_pose"]))
         out.append(entry)
+    moves = [move for job in jobs for move in job]  # every move is independent of the others
+    if pool is None or len(moves) <= 1:
+        assert ctx is not None or not moves
+        solved = [via_pose(ctx, *move) for move in moves]  # type: ignore[arg-type]
+    else:
+        solved = list(pool.map(_via_in_worker, moves, chunksize=1))
+    for entry, job in zip(out, jobs, strict=True):
+        entry["via_poses"], solved = solved[:len(job)], solved[len(job):]
     return out
+
+
+def _via_in_worker(move: Move) -> dict[str, Any]:
+    """Process-pool entry: one move's blend check and via poses, with the worker's models."""
+    ctx = _evaluate._CONTEXT
+    assert ctx is not None, "the pool initializer did not set the models"
+    return via_pose(ctx, *move)
+
+
+Move = tuple[CandidateDescriptor, CandidateDescriptor, np.ndarray, np.ndarray, list[str], str]
+
+
+def transition_moves(loaded: LoadedTask, here: CandidateDescriptor, there: CandidateDescriptor,
+                     q_here: list[float], q_there: list[float],
+                     support: dict[str, Any] | None) -> list[Move]:
+    """The body moves of one transition, as the arguments of `via_pose` after its context:
+    a -> support pose -> b when the support pose is feasible, else a -> b."""
+    names_here = [c.point for c in loaded.task.phases[here.phase].contacts]
+    names_there = {c.point for c in loaded.task.phases[there.phase].contacts}
+    a, b = np.asarray(q_here), np.asarray(q_there)
+    if support is not None and support["feasible"]:
+        held = [n for n in names_here if n not in support["without"]]
+        s = np.asarray(support["q"])
+        return [(here, here, a, s, held, "a>support"),
+                (there, here, s, b, [n for n in held if n in names_there], "support>b")]
+    return [(there, here, a, b, [n for n in names_here if n in names_there], "a>b")]
 
 
 def via_poses(loaded: LoadedTask, ctx: Context, here: CandidateDescriptor,
@@ -256,17 +323,8 @@ def via_poses(loaded: LoadedTask, ctx: Context, here: CandidateDescriptor,
               support: dict[str, Any] | None) -> list[dict[str, Any]]:
     """The body moves of one transition, each checked for collisions along its blend, with a
     via pose where the blend collides (see plan/via.py)."""
-    names_here = [c.point for c in loaded.task.phases[here.phase].contacts]
-    names_there = {c.point for c in loaded.task.phases[there.phase].contacts}
-    a, b = np.asarray(q_here), np.asarray(q_there)
-    if support is not None and support["feasible"]:
-        held = [n for n in names_here if n not in support["without"]]
-        s = np.asarray(support["q"])
-        return [via_pose(ctx, here, here, a, s, held, "a>support"),
-                via_pose(ctx, there, here, s, b, [n for n in held if n in names_there],
-                         "support>b")]
-    return [via_pose(ctx, there, here, a, b, [n for n in names_here if n in names_there],
-                     "a>b")]
+    return [via_pose(ctx, *move)
+            for move in transition_moves(loaded, here, there, q_here, q_there, support)]
 
 
 def disconnection(loaded: LoadedTask, by_phase: list[list[dict[str, Any]]]) -> str:

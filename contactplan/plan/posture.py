@@ -20,12 +20,13 @@ import placo
 
 from contactplan.model.collision_spheres import (
     SphereSet,
+    joint_placements,
     sphere_jacobians,
     sphere_positions,
     touching_bodies,
 )
-from contactplan.model.environment import Environment
-from contactplan.model.robot import RobotModel
+from contactplan.model.environment import BOUND_SLACK, Environment, NearestBodies
+from contactplan.model.robot import LWA, RobotModel
 from contactplan.plan.problem import ContactTarget, PoseProblem
 
 GRAVITY = 9.81
@@ -151,7 +152,51 @@ class _Setup:
     contact_force: list[tuple[placo.Expression, float]]  # forces of named contacts, weights
     excluded: np.ndarray | None  # (spheres, bodies) exclusion mask for the collision query
     surfaces: list[_SurfaceAxes]  # per contact
+    frame_ids: list[tuple[int, int]]  # per contact: pinocchio ids of its frame and its anchor
+    force_frame_ids: list[int]  # per force point
+    orientation_ids: list[tuple[str, int, float]]  # orientation costs: frame, id, weight
+    step_bounds: dict[float, np.ndarray] = field(default_factory=dict)  # -step per trust region
     moment: placo.Expression = field(default_factory=placo.Expression)  # reused every QP
+    ready: dict[tuple, placo.ProblemConstraint] = field(default_factory=dict)  # see _Rows
+
+    def prebuild(self, damping: float, nominal: float) -> None:
+        """The placo constraints of the expressions above, made once per solve (`_Rows`):
+        wrapping a 200-row expression costs as much as copying it twice. placo stores
+        ``e == 0`` as e and ``e <= 0`` as (-A, 0 - b), the rules `sync_*` apply to the rows
+        that change between QPs."""
+        ready = self.ready
+        ready[("eq", id(self.force_balance))] = self.force_balance == 0
+        ready[("eq", id(self.moment))] = self.moment == 0
+        ready[("le", id(self.constant_inequalities))] = self.constant_inequalities <= 0
+        for expression, weight in [(self.damping, damping), (self.force_regularization, 1e-10),
+                                   (self.nominal, nominal), *self.contact_force]:
+            if weight > 0:
+                constraint = expression == 0
+                constraint.configure("soft", weight)
+                ready[("soft", id(expression), weight)] = constraint
+
+    def sync_bounds(self, b: np.ndarray) -> None:
+        """`constant_inequalities.b = b`, and in its ``<= 0`` constraint."""
+        self.constant_inequalities.b = b
+        constraint = self.ready.get(("le", id(self.constant_inequalities)))
+        if constraint is not None:
+            constraint.expression.b = 0.0 - b
+
+    def sync_nominal(self, b: np.ndarray, weight: float) -> None:
+        """`nominal.b = b`, and in its soft constraint."""
+        self.nominal.b = b
+        constraint = self.ready.get(("soft", id(self.nominal), weight))
+        if constraint is not None:
+            constraint.expression.b = b
+
+    def sync_moment(self, a: np.ndarray, b: np.ndarray) -> None:
+        """`moment.A, moment.b = a, b`, and in its ``== 0`` constraint."""
+        self.moment.A = a
+        self.moment.b = b
+        constraint = self.ready.get(("eq", id(self.moment)))
+        if constraint is not None:
+            constraint.expression.A = a
+            constraint.expression.b = b
 
 
 @dataclass(frozen=True)
@@ -203,9 +248,13 @@ class _Rows:
     do not change within a solve come as ready-made placo expressions.
     """
 
-    def __init__(self, blocks: _Blocks, soft_equalities: bool) -> None:
+    def __init__(self, blocks: _Blocks, soft_equalities: bool,
+                 ready: dict[tuple, placo.ProblemConstraint] | None = None) -> None:
         self.blocks = blocks
         self.soft_equalities = soft_equalities
+        # constraints made beforehand for some expressions, by (kind, id(expression)[, weight])
+        # and equal to wrapping them now (`_Setup.prebuild`)
+        self.ready = ready or {}
         self.eq_a: list[np.ndarray] = []  # dq columns only (the force columns are zero)
         self.eq_b: list[np.ndarray] = []
         self.eq_tail: list[placo.Expression] = []  # after eq_a, in order
@@ -222,6 +271,15 @@ class _Rows:
             assert not self.eq_tail, "array rows after expression rows would change the order"
             self.eq_a.append(_2d(a))
             self.eq_b.append(_1d(b))
+
+    def equality_row(self, a: np.ndarray, b: float) -> None:
+        """`equality` of one row (``a`` of shape (nv,), ``b`` a number)."""
+        if self.soft_equalities:
+            self.soft.append((self.blocks.on_dq(a), np.array([b]), HARD_WEIGHT))
+        else:
+            assert not self.eq_tail, "array rows after expression rows would change the order"
+            self.eq_a.append(a[None, :])
+            self.eq_b.append(np.array([b]))
 
     def equality_expression(self, expression: placo.Expression) -> None:
         if self.soft_equalities:
@@ -256,21 +314,39 @@ class _Rows:
             a = np.zeros((len(dq), n))
             a[:, :dq.shape[1]] = dq
             qp.add_constraint(_expr(a, np.concatenate(self.eq_b)) == 0)
+        ready = self.ready
         for expression in self.eq_tail:
-            qp.add_constraint(expression == 0)
+            constraint = ready.get(("eq", id(expression)))
+            qp.add_constraint(expression == 0 if constraint is None else constraint)
         if self.ineq_a:
             qp.add_constraint(_expr(np.vstack(self.ineq_a), np.concatenate(self.ineq_b)) <= 0)
         for expression in self.ineq_tail:
-            qp.add_constraint(expression <= 0)
+            constraint = ready.get(("le", id(expression)))
+            qp.add_constraint(expression <= 0 if constraint is None else constraint)
         for soft in self.soft:
             if len(soft) == 2:
-                qp.add_constraint(soft[0] == 0).configure("soft", soft[1])
+                constraint = ready.get(("soft", id(soft[0]), soft[1]))
+                if constraint is None:
+                    qp.add_constraint(soft[0] == 0).configure("soft", soft[1])
+                else:
+                    qp.add_constraint(constraint)
             else:
                 qp.add_constraint(_expr(soft[0], soft[1]) == 0).configure("soft", soft[2])
         return qp, x
 
 
 HARD_WEIGHT = 1e4  # weight of the equalities when a QP is retried with them soft
+
+
+@dataclass(eq=False)
+class _FarBounds:
+    """Lower bounds on each sphere's distance to the bodies it may not touch: `far` [m]
+    (distance minus radius, as queried) held at `points`; a distance is 1-Lipschitz in the
+    sphere's centre, so it is at least far - |p - points| at p. -inf: not queried yet."""
+
+    excluded: np.ndarray  # the exclusion mask the bounds are for
+    points: np.ndarray  # (N, 3)
+    far: np.ndarray  # (N,)
 
 
 class PostureOptimizer:
@@ -287,6 +363,7 @@ class PostureOptimizer:
         self._setup: _Setup | None = None
         self._around_cache: dict[str, np.ndarray] = {}
         self._mask_cache: dict[tuple[tuple[str, str, str], ...], np.ndarray] = {}
+        self._far: dict[int, _FarBounds] = {}  # per exclusion mask (they are cached, read-only)
 
     def _setup_for(self, problem: PoseProblem) -> _Setup:
         """The rows shared by the QPs of one solve (rebuilt for every solve)."""
@@ -327,11 +404,22 @@ class PostureOptimizer:
             contact_force=contact_force,
             excluded=excluded,
             surfaces=[_SurfaceAxes.of(c) for c in problem.contacts],
+            frame_ids=[(robot.frame_id(c.frame), robot.frame_id(c.anchor))
+                       for c in problem.contacts],
+            force_frame_ids=[robot.frame_id(frame) for _, frame in force_frames],
+            orientation_ids=[(frame, robot.frame_id(frame), weight)
+                             for frame, weight in problem.costs.orientation.items()],
         )
+
+    def _prebuilt_setup(self, problem: PoseProblem) -> _Setup:
+        """`_setup_for`, with the placo constraints of its expressions made (`prebuild`)."""
+        setup = self._setup_for(problem)
+        setup.prebuild(self.settings.damping, problem.costs.nominal)
+        return setup
 
     def _current_setup(self, problem: PoseProblem) -> _Setup:
         if self._setup is None or self._setup.problem is not problem:
-            self._setup = self._setup_for(problem)
+            self._setup = self._prebuilt_setup(problem)
         return self._setup
 
     # --- one QP --------------------------------------------------------------------------
@@ -343,27 +431,32 @@ class PostureOptimizer:
         robot.update(q)
         blocks = setup.blocks
         m = len(setup.force_frames)
-        rows = _Rows(blocks, soft_equalities)
+        rows = _Rows(blocks, soft_equalities, setup.ready)
 
-        # contact constraints
-        for c, axes in zip(problem.contacts, setup.surfaces, strict=True):
-            jac = robot.jacobian(c.frame)
-            p = robot.position(c.frame)
+        # contact constraints. The pinocchio accessors of `RobotModel` (`jacobian`, `position`,
+        # `rotation`) called directly with the frame ids of the set-up: the same arrays (a
+        # rotation is copied to C order as `rotation` does, so every product below gets the
+        # same operands in the same layout), without a name lookup per call.
+        model, data, oMf = robot.model, robot.data, robot.data.oMf
+        for c, axes, (fid, anchor_id) in zip(problem.contacts, setup.surfaces, setup.frame_ids,
+                                             strict=True):
+            jac = pin.getFrameJacobian(model, data, fid, LWA)
+            p = oMf[fid].translation.copy()
             n = axes.normal
             if c.position is not None:
-                anchor_jac = robot.jacobian(c.anchor)[:3] if c.anchor != c.frame else jac[:3]
-                anchor = robot.position(c.anchor)
+                anchor_jac = pin.getFrameJacobian(model, data, anchor_id, LWA)[:3] \
+                    if c.anchor != c.frame else jac[:3]
+                anchor = oMf[anchor_id].translation.copy()
                 if c.kind == "planar":
                     # the sole plane is fixed by the rows below: pin the anchor's (u, v) only,
                     # plus the sole's height, so no row is redundant
                     for axis in (axes.u_axis, axes.v_axis):
-                        rows.equality(axis @ anchor_jac,
-                                      np.array([axis @ (anchor - c.position)]))
-                    rows.equality(n @ jac[:3], np.array([n @ (p - axes.origin)]))
+                        rows.equality_row(axis @ anchor_jac, axis @ (anchor - c.position))
+                    rows.equality_row(n @ jac[:3], n @ (p - axes.origin))
                 else:
                     rows.equality(anchor_jac, anchor - c.position)
             else:
-                rows.equality(n @ jac[:3], np.array([n @ (p - axes.origin)]))
+                rows.equality_row(n @ jac[:3], n @ (p - axes.origin))
                 local = p - axes.origin
                 for axis, half in ((axes.u_axis, axes.half_extents[0]),
                                    (axes.v_axis, axes.half_extents[1])):
@@ -376,14 +469,14 @@ class PostureOptimizer:
                         edge = np.sign(coordinate) * half * 0.9
                         rows.add_soft(row, np.array([coordinate - edge]), HARD_WEIGHT)
             if c.kind == "planar":
-                rot = robot.rotation(c.frame)
+                rot = oMf[fid].rotation.copy()
                 z_axis, x_axis = rot[:, 2], rot[:, 0]
                 dz = -pin.skew(z_axis) @ jac[3:]
                 for t in (axes.u_axis, axes.v_axis):
-                    rows.equality(t @ dz, np.array([t @ z_axis]))
+                    rows.equality_row(t @ dz, t @ z_axis)
                 if axes.side is not None:
                     dx = -pin.skew(x_axis) @ jac[3:]
-                    rows.equality(axes.side @ dx, np.array([axes.side @ x_axis]))
+                    rows.equality_row(axes.side @ dx, axes.side @ x_axis)
 
         # static equilibrium, linear in (c, f) with the force points where they are now
         com, jcom = robot.com(), robot.com_jacobian()
@@ -392,7 +485,7 @@ class PostureOptimizer:
         if m:
             # pin.skew(p) = [[0, -z, y], [z, 0, -x], [-y, x, 0]] per force point, added to its
             # zero block entry by entry (the same sums as one += pin.skew per point)
-            points = np.array([robot.position(frame) for _, frame in setup.force_frames])
+            points = np.array([oMf[i].translation for i in setup.force_frame_ids])
             block = moment_rows[:, robot.nv:]
             block[0, 1::3] += -points[:, 2]
             block[0, 2::3] += points[:, 1]
@@ -403,19 +496,19 @@ class PostureOptimizer:
         perp = np.array([[0.0, 1.0, 0.0], [-1.0, 0.0, 0.0], [0.0, 0.0, 0.0]])  # c -> c x e_z
         moment_rows[:, :robot.nv] -= w * (perp @ jcom)
         rows.equality_expression(setup.force_balance)
-        moment = setup.moment
-        moment.A = moment_rows / w
-        moment.b = -perp @ com
-        rows.equality_expression(moment)
+        setup.sync_moment(moment_rows / w, -perp @ com)
+        rows.equality_expression(setup.moment)
 
         # force boxes (the paper's box friction model), joint limits and step bounds
         qj = q[7:]
-        step = np.full(robot.nv, s.step_joint * self._scale)
-        step[:3] = s.step_base * self._scale
-        bounds = setup.constant_inequalities
-        bounds.b = np.concatenate([setup.force_box_b, qj - robot.q_max, robot.q_min - qj,
-                                   -step, -step])
-        rows.inequality_expression(bounds)
+        bound = setup.step_bounds.get(self._scale)  # -step for this trust region, kept
+        if bound is None:
+            step = np.full(robot.nv, s.step_joint * self._scale)
+            step[:3] = s.step_base * self._scale
+            bound = setup.step_bounds[self._scale] = -step
+        setup.sync_bounds(np.concatenate([setup.force_box_b, qj - robot.q_max, robot.q_min - qj,
+                                          bound, bound]))
+        rows.inequality_expression(setup.constant_inequalities)
 
         # costs
         self._costs(problem, q, blocks, rows.add_soft, rows.add_soft_expression)
@@ -430,16 +523,17 @@ class PostureOptimizer:
                soft_expression) -> None:
         robot, costs = self.robot, problem.costs
         setup = self._current_setup(problem)
-        # orientation of named frames towards their nominal orientation
-        for frame, weight in costs.orientation.items():
+        # orientation of named frames towards their nominal orientation (the accessors of
+        # `RobotModel` by frame id, as in `_qp`)
+        model, data, oMf = robot.model, robot.data, robot.data.oMf
+        for frame, fid, weight in setup.orientation_ids:
             target = self._nominal_rotation(problem, frame)
-            rot = robot.rotation(frame)
+            rot = oMf[fid].rotation.copy()
             error = pin.log3(rot @ target.T)
-            soft(blocks.on_dq(robot.jacobian(frame)[3:]), error, weight)
+            soft(blocks.on_dq(pin.getFrameJacobian(model, data, fid, LWA)[3:]), error, weight)
         # joints towards the nominal pose
-        nominal = setup.nominal
-        nominal.b = q[7:] - problem.q_nominal[7:]
-        soft_expression(nominal, costs.nominal)
+        setup.sync_nominal(q[7:] - problem.q_nominal[7:], costs.nominal)
+        soft_expression(setup.nominal, costs.nominal)
         # external force on named contacts (e.g. the hands)
         for expression, weight in setup.contact_force:
             soft_expression(expression, weight)
@@ -457,20 +551,56 @@ class PostureOptimizer:
                     soft(blocks.on_dq(-row), np.array([hinge.max - p]), hinge.weight)
         # collision: hinge on the signed distance of robot spheres to the environment
         if self.spheres is not None and costs.collision_weight > 0:
-            positions = sphere_positions(robot, self.spheres)
+            placements = joint_placements(robot, self.spheres)  # for centres and Jacobians
+            positions = sphere_positions(robot, self.spheres, placements)
             distance, grad, rows = self._near(problem, positions, costs.collision_margin)
             if len(rows):
-                jac = sphere_jacobians(robot, self.spheres, positions, rows)
+                jac = sphere_jacobians(robot, self.spheres, positions, rows, placements)
                 a = np.einsum("ni,niv->nv", grad, jac)
                 soft(blocks.on_dq(a), distance - costs.collision_margin, costs.collision_weight)
 
     def _near(self, problem: PoseProblem, positions: np.ndarray, margin: float
               ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Spheres (at `positions`) closer than `margin` to a body they may not touch."""
+        """Spheres (at `positions`) closer than `margin` to a body they may not touch.
+
+        Only the spheres that may be that close are queried (`_FarBounds`: a sphere whose
+        distance was d where it was last queried is at least d - (how far it has moved since)
+        from every body now). The query of a sphere gives its distance, nearest body and
+        gradient to the last bit whichever other spheres it is asked with, so the rows, their
+        distances and gradients are those of querying every sphere.
+        """
         assert self.spheres is not None
-        found = self.env.nearest(positions, self.spheres.radius, self._excluded(problem))
-        rows = np.flatnonzero(found.distance < margin)
-        return found.distance[rows], found.gradient(rows), rows
+        excluded = self._excluded(problem)
+        state, step = self._far_bounds(excluded, positions)
+        # `not (far enough)` rather than `close`: a nan position is queried, never skipped
+        ask = np.flatnonzero(~(state.far - step > margin + BOUND_SLACK))
+        if not len(ask):
+            return np.zeros(0), np.zeros((0, 3)), ask
+        found = self._query(state, excluded, positions, ask)
+        near = np.flatnonzero(found.distance < margin)
+        return found.distance[near], found.gradient(near), ask[near]
+
+    def _far_bounds(self, excluded: np.ndarray, positions: np.ndarray
+                    ) -> tuple[_FarBounds, np.ndarray]:
+        """The `_FarBounds` of a mask, and how far each sphere has moved since it was last
+        queried (its bound is `far - step`)."""
+        state = self._far.get(id(excluded))
+        if state is None or state.excluded is not excluded or len(state.far) != len(positions):
+            if len(self._far) >= 64:
+                self._far.clear()
+            state = _FarBounds(excluded, positions.copy(), np.full(len(positions), -np.inf))
+            self._far[id(excluded)] = state
+        moved = positions - state.points
+        return state, np.sqrt(np.einsum("ij,ij->i", moved, moved))
+
+    def _query(self, state: _FarBounds, excluded: np.ndarray, positions: np.ndarray,
+               ask: np.ndarray) -> NearestBodies:
+        """The nearest-body query of the spheres `ask`, recorded in their bounds."""
+        assert self.spheres is not None
+        found = self.env.nearest(positions[ask], self.spheres.radius[ask], excluded[ask])
+        state.far[ask] = found.distance
+        state.points[ask] = positions[ask]
+        return found
 
     def _excluded(self, problem: PoseProblem) -> np.ndarray:
         """The collision exclusion mask of `problem` (cached while it is being solved)."""
@@ -509,17 +639,28 @@ class PostureOptimizer:
                                self._around_cache)
 
     def worst_penetration(self, problem: PoseProblem) -> tuple[float, str | None]:
-        """Smallest signed distance [m] of any robot sphere to a body it must not touch."""
+        """Smallest signed distance [m] of any robot sphere to a body it must not touch.
+
+        Only the spheres that may be the nearest are queried: a sphere last found at distance
+        d and moved by s since is within [d - s, d + s] now, so none whose lower end exceeds
+        the smallest upper end is, nor ties with it. The first nearest sphere and its body are
+        those of querying every sphere.
+        """
         if self.spheres is None:
             return float("inf"), None
         positions = sphere_positions(self.robot, self.spheres)
-        found = self.env.nearest(positions, self.spheres.radius, self._excluded(problem))
-        distance = found.distance
-        if not len(distance):
+        if not len(positions):
             return float("inf"), None
+        excluded = self._excluded(problem)
+        state, step = self._far_bounds(excluded, positions)
+        upper = np.where(state.far == -np.inf, np.inf, state.far + step)  # -inf: not queried
+        ask = np.flatnonzero(~(state.far - step > upper.min() + BOUND_SLACK))
+        found = self._query(state, excluded, positions, ask)
+        distance = found.distance
         i = int(np.argmin(distance))
-        name = self.env.distance_names[int(found.column[i])] if np.isfinite(distance[i]) else None
-        return float(distance[i]), f"{self.spheres.link[i]}/{name}"
+        name = self.env.distance_names[int(found.columns(np.array([i]))[0])] \
+            if np.isfinite(distance[i]) else None
+        return float(distance[i]), f"{self.spheres.link[int(ask[i])]}/{name}"
 
     def _nominal_rotation(self, problem: PoseProblem, frame: str) -> np.ndarray:
         cache = problem.__dict__.setdefault("_nominal_rotations", {})
@@ -536,7 +677,7 @@ class PostureOptimizer:
         """Iterate QPs from the nominal pose (or q0) until the step vanishes."""
         s = self.settings
         started = time.perf_counter()
-        self._setup = self._setup_for(problem)
+        self._setup = self._prebuilt_setup(problem)
         q = (problem.q_nominal if q0 is None else q0).copy()
         q[7:] = np.clip(q[7:], self.robot.q_min, self.robot.q_max)
         forces = np.zeros((sum(len(c.force_frames) for c in problem.contacts), 3))
