@@ -158,6 +158,8 @@ def run_planner(loaded, out: Path | None, workers: int | None, as_json: bool,
         write_plan(document, cache)
         if not as_json:
             _phase_table(reports)
+    if not as_json:
+        warn_colliding_moves(document)
     target = (out / "plan.json") if out is not None else cache
     if target != cache:
         target.parent.mkdir(parents=True, exist_ok=True)
@@ -374,9 +376,23 @@ def plan_summary(document: dict) -> dict:
             "best_cost": min((c["pose_cost"] for c in feasible), default=None),
             "solve_time": sum(c["solve_time"] for c in phase["candidates"]),
         })
+    from contactplan.plan.planfile import colliding_moves
+
     return {"task": document["task"], "sequence": document["sequence"],
             "total_cost": document["total_cost"], "phases": phases,
-            "planning_time": document.get("planning_time")}
+            "planning_time": document.get("planning_time"),
+            "colliding_moves": colliding_moves(document)}
+
+
+def warn_colliding_moves(document: dict) -> None:
+    """Say on stderr which moves of the chosen sequence the planner could not make clear."""
+    from contactplan.plan.planfile import colliding_moves
+
+    for move in colliding_moves(document):
+        where = f" ({move['pair']})" if move["pair"] else ""
+        typer.echo(f"warning: the move {move['from']} -> {move['to']} ({move['move']}) passes "
+                   f"{-100 * move['clearance']:.1f} cm into the environment by the planner's "
+                   f"collision spheres{where}", err=True)
 
 
 def main() -> None:  # pragma: no cover - console entry point

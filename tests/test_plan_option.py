@@ -62,3 +62,27 @@ def test_an_output_path_that_is_a_file_is_refused(tmp_path: Path) -> None:
         assert done.returncode == 2, (command, done.stderr)
         assert "exists and is not a folder" in done.stderr
         assert "Traceback" not in done.stderr
+
+
+def test_moves_still_colliding_are_reported() -> None:
+    """A move counts by its path through its via poses when it has feasible ones, else by
+    its straight blend; only a negative clearance is reported."""
+    from contactplan.plan.planfile import colliding_moves
+
+    def move(name: str, blend: float, via: float | None = None) -> dict:
+        entry = {"move": name, "blend_clearance": blend, "blend_pair": "utorso/rail", "poses": []}
+        if via is not None:
+            entry["via_clearance"] = via
+        return entry
+
+    document = {"transitions": [
+        {"from": "a", "to": "b", "via_poses": [move("a>b", -0.05, via=0.01)]},   # vias clear it
+        {"from": "b", "to": "c", "via_poses": [move("a>support", 0.02),
+                                               move("support>b", -0.03)]},        # straight
+        {"from": "c", "to": "d", "via_poses": [move("a>b", -0.06, via=-0.02)]},  # vias help
+    ]}
+    assert colliding_moves(document) == [
+        {"from": "b", "to": "c", "move": "support>b", "clearance": -0.03, "pair": "utorso/rail"},
+        {"from": "c", "to": "d", "move": "a>b", "clearance": -0.02, "pair": None},
+    ]
+    assert colliding_moves({"transitions": []}) == []

@@ -96,3 +96,22 @@ def content_hash(loaded: LoadedTask) -> str:
 
 def cached_plan_path(loaded: LoadedTask) -> Path:
     return CACHE_DIR / f"{loaded.task.name}-{content_hash(loaded)}" / "plan.json"
+
+
+def colliding_moves(document: dict[str, Any]) -> list[dict[str, Any]]:
+    """The body moves of the chosen sequence that still pass through the environment by the
+    planner's sphere model (clearance < 0 through their via poses, or along the straight
+    blend where none was found): the plan is returned anyway, and the user should know.
+
+    One entry per such move: `from`, `to`, `move` (as in `via_poses`), `clearance` [m] and
+    `pair` (`link/body`, known for a straight blend only)."""
+    out = []
+    for transition in document.get("transitions", []):
+        for move in transition.get("via_poses", []):
+            through_vias = move.get("via_clearance")
+            clearance = move["blend_clearance"] if through_vias is None else through_vias
+            if clearance is not None and clearance < 0.0:
+                out.append({"from": transition["from"], "to": transition["to"],
+                            "move": move["move"], "clearance": float(clearance),
+                            "pair": move.get("blend_pair") if through_vias is None else None})
+    return out
