@@ -241,6 +241,7 @@ def run(
     else:
         document, _ = guarded(lambda: run_planner(loaded, out, workers, True, False))
     if not as_json:
+        warn_colliding_moves(document)
         typer.echo("executing on the emulator (headless)..." if not gui else "executing...",
                    err=True)
     faults = None
@@ -390,9 +391,10 @@ def warn_colliding_moves(document: dict) -> None:
 
     for move in colliding_moves(document):
         where = f" ({move['pair']})" if move["pair"] else ""
+        ends = "" if move["ends"] is None else f"; its deeper end pose: {100 * move['ends']:.1f} cm"
         typer.echo(f"warning: the move {move['from']} -> {move['to']} ({move['move']}) passes "
                    f"{-100 * move['clearance']:.1f} cm into the environment by the planner's "
-                   f"collision spheres{where}", err=True)
+                   f"collision spheres{where}{ends}", err=True)
 
 
 def main() -> None:  # pragma: no cover - console entry point

@@ -66,7 +66,8 @@ def test_an_output_path_that_is_a_file_is_refused(tmp_path: Path) -> None:
 
 def test_moves_still_colliding_are_reported() -> None:
     """A move counts by its path through its via poses when it has feasible ones, else by
-    its straight blend; only a negative clearance is reported."""
+    its straight blend; it is reported when it goes deeper into the environment than both of
+    its end poses already are (by 5 mm)."""
     from contactplan.plan.planfile import colliding_moves
 
     def move(name: str, blend: float, via: float | None = None) -> dict:
@@ -75,14 +76,22 @@ def test_moves_still_colliding_are_reported() -> None:
             entry["via_clearance"] = via
         return entry
 
-    document = {"transitions": [
-        {"from": "a", "to": "b", "via_poses": [move("a>b", -0.05, via=0.01)]},   # vias clear it
-        {"from": "b", "to": "c", "via_poses": [move("a>support", 0.02),
-                                               move("support>b", -0.03)]},        # straight
-        {"from": "c", "to": "d", "via_poses": [move("a>b", -0.06, via=-0.02)]},  # vias help
-    ]}
+    def phase(name: str, penetration: float) -> dict:
+        return {"name": name, "candidates": [{"id": f"{name}/0", "penetration": penetration}]}
+
+    document = {
+        "phases": [phase("a", 0.02), phase("b", 0.02), phase("c", -0.01), phase("d", 0.02)],
+        "sequence": ["a/0", "b/0", "c/0", "d/0"],
+        "transitions": [
+            {"from": "a", "to": "b", "via_poses": [move("a>b", -0.05, via=0.01)]},  # vias clear
+            {"from": "b", "to": "c", "support_pose": {"penetration": 0.03},
+             "via_poses": [move("a>support", 0.02), move("support>b", -0.03)]},  # straight
+            {"from": "c", "to": "d", "via_poses": [move("a>b", -0.06, via=-0.02),   # deeper
+                                                   move("a>b", -0.012)]},   # as deep as its end
+        ]}
     assert colliding_moves(document) == [
-        {"from": "b", "to": "c", "move": "support>b", "clearance": -0.03, "pair": "utorso/rail"},
-        {"from": "c", "to": "d", "move": "a>b", "clearance": -0.02, "pair": None},
+        {"from": "b", "to": "c", "move": "support>b", "clearance": -0.03, "ends": -0.01,
+         "pair": "utorso/rail"},
+        {"from": "c", "to": "d", "move": "a>b", "clearance": -0.02, "ends": -0.01, "pair": None},
     ]
     assert colliding_moves({"transitions": []}) == []

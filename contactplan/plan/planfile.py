@@ -98,20 +98,37 @@ def cached_plan_path(loaded: LoadedTask) -> Path:
     return CACHE_DIR / f"{loaded.task.name}-{content_hash(loaded)}" / "plan.json"
 
 
-def colliding_moves(document: dict[str, Any]) -> list[dict[str, Any]]:
-    """The body moves of the chosen sequence that still pass through the environment by the
-    planner's sphere model (clearance < 0 through their via poses, or along the straight
-    blend where none was found): the plan is returned anyway, and the user should know.
+MOVE_DEPTH_TOLERANCE = 0.005  # m a move may go deeper than its end poses before it is reported
 
-    One entry per such move: `from`, `to`, `move` (as in `via_poses`), `clearance` [m] and
-    `pair` (`link/body`, known for a straight blend only)."""
+
+def colliding_moves(document: dict[str, Any]) -> list[dict[str, Any]]:
+    """The body moves of the chosen sequence that pass into the environment by the planner's
+    sphere model, deeper than their two end poses already are (by MOVE_DEPTH_TOLERANCE):
+    their clearance through their via poses, or along the straight blend where none was
+    found. The plan is returned anyway (the lazy move search gives up after 60 searches),
+    and the user should know.
+
+    One entry per such move: `from`, `to`, `move` (as in `via_poses`), `clearance` [m],
+    `ends` (the deeper end pose's own clearance [m]) and `pair` (`link/body`, known for a
+    straight blend only)."""
+    by_id = {c["id"]: c for phase in document.get("phases", []) for c in phase["candidates"]}
+    sequence = document.get("sequence", [])
     out = []
-    for transition in document.get("transitions", []):
+    for k, transition in enumerate(document.get("transitions", [])):
+        support = transition.get("support_pose") or {}
+        pose = {"a": by_id.get(sequence[k], {}) if k < len(sequence) else {},
+                "b": by_id.get(sequence[k + 1], {}) if k + 1 < len(sequence) else {},
+                "support": support}
         for move in transition.get("via_poses", []):
             through_vias = move.get("via_clearance")
             clearance = move["blend_clearance"] if through_vias is None else through_vias
-            if clearance is not None and clearance < 0.0:
+            if clearance is None:
+                continue
+            ends = min(float(pose[end].get("penetration", math.inf))
+                       for end in move["move"].split(">"))
+            if clearance < min(0.0, ends) - MOVE_DEPTH_TOLERANCE:
                 out.append({"from": transition["from"], "to": transition["to"],
                             "move": move["move"], "clearance": float(clearance),
+                            "ends": ends if math.isfinite(ends) else None,
                             "pair": move.get("blend_pair") if through_vias is None else None})
     return out
