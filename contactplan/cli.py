@@ -392,9 +392,11 @@ def warn_colliding_moves(document: dict) -> None:
     for move in colliding_moves(document):
         where = f" ({move['pair']})" if move["pair"] else ""
         ends = "" if move["ends"] is None else f"; its deeper end pose: {100 * move['ends']:.1f} cm"
+        model = ("exact geometry" if move.get("geometry") == "exact"
+                 else "the planner's collision spheres")
         typer.echo(f"warning: the move {move['from']} -> {move['to']} ({move['move']}) passes "
-                   f"{-100 * move['clearance']:.1f} cm into the environment by the planner's "
-                   f"collision spheres{where}{ends}", err=True)
+                   f"{-100 * move['clearance']:.1f} cm into the environment ({model}){where}"
+                   f"{ends}", err=True)
 
 
 def main() -> None:  # pragma: no cover - console entry point

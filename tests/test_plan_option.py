@@ -91,7 +91,21 @@ def test_moves_still_colliding_are_reported() -> None:
         ]}
     assert colliding_moves(document) == [
         {"from": "b", "to": "c", "move": "support>b", "clearance": -0.03, "ends": -0.01,
-         "pair": "utorso/rail"},
-        {"from": "c", "to": "d", "move": "a>b", "clearance": -0.02, "ends": -0.01, "pair": None},
+         "pair": "utorso/rail", "geometry": "spheres"},
+        {"from": "c", "to": "d", "move": "a>b", "clearance": -0.02, "ends": -0.01, "pair": None,
+         "geometry": "spheres"},
     ]
     assert colliding_moves({"transitions": []}) == []
+    # a plan with the exact geometry is judged by it alone: a move clear by the spheres but
+    # 4 cm into a tube by the exact primitives is reported, and a sphere-colliding one that
+    # is exactly clear is not
+    for transition in document["transitions"]:
+        for entry in transition["via_poses"]:
+            entry["exact_clearance"], entry["exact_pair"] = 0.01, None
+    document["transitions"][0]["via_poses"][0].update(exact_clearance=-0.04,
+                                                       exact_pair="utorso/rail")
+    for phase_doc in document["phases"]:
+        phase_doc["candidates"][0]["exact_clearance"] = -0.005
+    assert colliding_moves(document) == [
+        {"from": "a", "to": "b", "move": "a>b", "clearance": -0.04, "ends": -0.005,
+         "pair": "utorso/rail", "geometry": "exact"}]

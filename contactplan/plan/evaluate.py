@@ -8,7 +8,7 @@ limits, and the worst penetration of the robot's collision spheres into the scen
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -16,6 +16,7 @@ import numpy as np
 
 from contactplan.model.collision_spheres import robot_spheres
 from contactplan.model.environment import Environment
+from contactplan.model.exact_collision import Clearance, ExactCollision
 from contactplan.model.robot import RobotModel
 from contactplan.plan.candidates import CandidateDescriptor
 from contactplan.plan.forces import min_torque_ratio
@@ -30,6 +31,9 @@ from contactplan.plan.statics import force_boxes, statics_matrices
 from contactplan.spec.project import LoadedTask, load_task
 
 PENETRATION_LIMIT = -0.02  # m: sphere approximations of boxes may graze this much
+# m: what the exact primitives may overlap an obstacle (a body nothing may touch, like a roof
+# tube); the spheres miss a box's edges by up to 3.3 cm and its corners by up to 5.9 cm
+OBSTACLE_PENETRATION_LIMIT = -0.01
 
 
 @dataclass
@@ -40,6 +44,24 @@ class Context:
     robot: RobotModel
     env: Environment
     optimizer: PostureOptimizer
+    _exact: ExactCollision | None = field(default=None, repr=False)
+
+    @property
+    def exact(self) -> ExactCollision:
+        """The exact primitive-to-body distances (built on first use)."""
+        if self._exact is None:
+            self._exact = ExactCollision(self.robot, self.env)
+        return self._exact
+
+    def exact_clearance(self, problem: PoseProblem) -> Clearance:
+        """Exact clearance of the robot at its last `update`, `problem`'s contacts allowed
+        (`ExactCollision.contact_skip`)."""
+        return self.exact_clearances(problem)[0]
+
+    def exact_clearances(self, problem: PoseProblem) -> tuple[Clearance, Clearance]:
+        """`exact_clearance`, and the same to obstacles only."""
+        contacts = [(c.frame, c.kind, c.surface.body) for c in problem.contacts]
+        return self.exact.clearances(self.exact.contact_skip(contacts))
 
     @classmethod
     def from_task(cls, loaded: LoadedTask) -> Context:
@@ -103,6 +125,7 @@ def judge(ctx: Context, problem: PoseProblem, q: np.ndarray) -> dict[str, Any]:
     above = np.maximum(q[7:] - robot.q_max, 0.0)
     limit_excess = float(np.max(np.maximum(below, above), initial=0.0))
     penetration, pair = ctx.optimizer.worst_penetration(problem)
+    exact, obstacle = ctx.exact_clearances(problem)
     violations = []
     worst_contact = max(errors, default=0.0)
     if worst_contact > tol.contact_tolerance:
@@ -120,8 +143,12 @@ def judge(ctx: Context, problem: PoseProblem, q: np.ndarray) -> dict[str, Any]:
         violations.append(f"joint_limits: exceeded by {limit_excess:.4f} rad")
     if penetration < PENETRATION_LIMIT:
         violations.append(f"collision: {pair} penetrates {-penetration * 1e3:.0f} mm")
+    elif obstacle.distance < OBSTACLE_PENETRATION_LIMIT:
+        violations.append(f"collision: {obstacle.pair} penetrates {-obstacle.distance * 1e3:.0f}"
+                          " mm (exact geometry)")
     return {"solution": solution, "statics": statics, "errors": errors,
-            "penetration": penetration, "penetration_pair": pair, "violations": violations}
+            "penetration": penetration, "penetration_pair": pair, "exact": exact,
+            "violations": violations}
 
 
 def _target(contact, position: np.ndarray) -> np.ndarray:
@@ -189,6 +216,8 @@ def evaluate(ctx: Context, d: CandidateDescriptor) -> dict[str, Any]:
         "equilibrium_residual": float(solution.residual),
         "penetration": float(verdict["penetration"]),
         "penetration_pair": verdict["penetration_pair"],
+        "exact_clearance": verdict["exact"].distance,
+        "exact_pair": verdict["exact"].pair,
         "iterations": iterations,
         "torque_policy_attempts": attempts,
         "solve_time": total_time,

@@ -53,8 +53,10 @@ class PathChecker:
         return dataclasses.replace(pb, candidate_id=f"{a}>{b}", contacts=pa.contacts + pb.contacts)
 
     def _at(self, problem: PoseProblem, q: np.ndarray) -> float:
+        """Clearance of a pose as `blend_clearance` measures it along a move."""
         self.ctx.robot.update(q)
-        return self.ctx.optimizer.worst_penetration(problem)[0]
+        return min(self.ctx.optimizer.worst_penetration(problem)[0],
+                   self.ctx.exact_clearances(problem)[1].distance)
 
     def clearance(self, a: dict[str, Any], b: dict[str, Any]) -> tuple[float, float]:
         """Smallest sphere-model clearance along a -> (support of a) -> b, and the smaller

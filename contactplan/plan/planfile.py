@@ -102,15 +102,16 @@ MOVE_DEPTH_TOLERANCE = 0.005  # m a move may go deeper than its end poses before
 
 
 def colliding_moves(document: dict[str, Any]) -> list[dict[str, Any]]:
-    """The body moves of the chosen sequence that pass into the environment by the planner's
-    sphere model, deeper than their two end poses already are (by MOVE_DEPTH_TOLERANCE):
-    their clearance through their via poses, or along the straight blend where none was
-    found. The plan is returned anyway (the lazy move search gives up after 60 searches),
-    and the user should know.
+    """The body moves of the chosen sequence that pass into the environment deeper than their
+    two end poses already are (by MOVE_DEPTH_TOLERANCE). Measured with the exact geometry
+    (`exact_clearance` of the move and of its end poses, along the way the executor goes:
+    through the via poses) when the plan has it, else with the planner's sphere model (plans
+    written before it). The plan is returned anyway (the lazy move search gives up after 60
+    searches), and the user should know.
 
     One entry per such move: `from`, `to`, `move` (as in `via_poses`), `clearance` [m],
-    `ends` (the deeper end pose's own clearance [m]) and `pair` (`link/body`, known for a
-    straight blend only)."""
+    `ends` (the deeper end pose's own clearance [m]), `pair` (`link/body`, when known) and
+    `geometry` ("exact" or "spheres")."""
     by_id = {c["id"]: c for phase in document.get("phases", []) for c in phase["candidates"]}
     sequence = document.get("sequence", [])
     out = []
@@ -120,15 +121,21 @@ def colliding_moves(document: dict[str, Any]) -> list[dict[str, Any]]:
                 "b": by_id.get(sequence[k + 1], {}) if k + 1 < len(sequence) else {},
                 "support": support}
         for move in transition.get("via_poses", []):
-            through_vias = move.get("via_clearance")
-            clearance = move["blend_clearance"] if through_vias is None else through_vias
+            exact = move.get("exact_clearance")
+            if exact is not None:
+                clearance, pair, geometry, key = exact, move.get("exact_pair"), "exact", \
+                    "exact_clearance"
+            else:
+                through_vias = move.get("via_clearance")
+                clearance = move["blend_clearance"] if through_vias is None else through_vias
+                pair = move.get("blend_pair") if through_vias is None else None
+                geometry, key = "spheres", "penetration"
             if clearance is None:
                 continue
-            ends = min(float(pose[end].get("penetration", math.inf))
-                       for end in move["move"].split(">"))
+            ends = min(float(pose[end].get(key, math.inf)) for end in move["move"].split(">"))
             if clearance < min(0.0, ends) - MOVE_DEPTH_TOLERANCE:
                 out.append({"from": transition["from"], "to": transition["to"],
                             "move": move["move"], "clearance": float(clearance),
                             "ends": ends if math.isfinite(ends) else None,
-                            "pair": move.get("blend_pair") if through_vias is None else None})
+                            "pair": pair, "geometry": geometry})
     return out

@@ -96,6 +96,8 @@ def pose_record(ctx: Context, problem: Any, q: np.ndarray, verdict: dict[str, An
         "contact_error": float(max(verdict["errors"], default=0.0)),
         "equilibrium_residual": float(solution.residual),
         "penetration": float(verdict["penetration"]),
+        "exact_clearance": verdict["exact"].distance,
+        "exact_pair": verdict["exact"].pair,
     }
 
 

@@ -18,6 +18,7 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
+from contactplan.model.exact_collision import Clearance
 from contactplan.plan.candidates import CandidateDescriptor
 from contactplan.plan.evaluate import Context, build_problem, judge
 from contactplan.plan.transitions import pinned_contacts, pose_record
@@ -40,14 +41,34 @@ def blend(qa: np.ndarray, qb: np.ndarray, s: float) -> np.ndarray:
 
 def blend_clearance(ctx: Context, problem: Any, qa: np.ndarray, qb: np.ndarray
                     ) -> tuple[float, str | None]:
-    """Smallest sphere-model distance to an obstacle along the straight blend (sampled)."""
+    """Smallest distance to the environment along the straight blend (sampled): the sphere
+    model's (`worst_penetration`), or the exact distance to an obstacle where that is smaller
+    (a roof tube between the spheres of a torso's edge)."""
     worst, pair = float("inf"), None
     for s in BLEND_SAMPLES:
         ctx.robot.update(blend(qa, qb, s))
         distance, where = ctx.optimizer.worst_penetration(problem)
+        obstacle = ctx.exact_clearances(problem)[1]
+        if obstacle.distance < distance:
+            distance, where = obstacle.distance, obstacle.pair
         if distance < worst:
             worst, pair = distance, where
     return worst, pair
+
+
+def exact_path_clearance(ctx: Context, problem: Any, path: list[np.ndarray]) -> Clearance:
+    """Smallest exact clearance (`model/exact_collision.py`) along the blends joining the
+    configurations of `path` in turn, its inner points included, the ends not (each end is a
+    judged pose): what the sphere model approximates, measured on the same samples."""
+    worst = Clearance(float("inf"), None, None)
+    for k, (qa, qb) in enumerate(zip(path, path[1:], strict=False)):
+        shares = (0.0, *BLEND_SAMPLES) if k > 0 else BLEND_SAMPLES
+        for s in shares:
+            ctx.robot.update(blend(qa, qb, s))
+            found = ctx.exact_clearance(problem)
+            if found.distance < worst.distance:
+                worst = found
+    return worst
 
 
 def via_pose(ctx: Context, keep: CandidateDescriptor, other: CandidateDescriptor,
@@ -72,6 +93,7 @@ def via_pose(ctx: Context, keep: CandidateDescriptor, other: CandidateDescriptor
     entry: dict[str, Any] = {"move": label, "blend_clearance": clearance, "blend_pair": pair,
                              "pose": None, "poses": []}
     if clearance >= 0.5 * margin:
+        _set_exact(entry, ctx, clearance_problem, [qa, qb])
         return entry
     found, _ = _refine(ctx, problem, clearance_problem, qa, qb, clearance, 0.0, 1.0,
                        0.5 * margin, REFINE_DEPTH, label)
@@ -82,7 +104,17 @@ def via_pose(ctx: Context, keep: CandidateDescriptor, other: CandidateDescriptor
         entry["via_clearance"] = min(r["_clearance"] for r in feasible)
     for _, r in found:
         r.pop("_clearance", None)
+    # the way the executor goes: through the feasible via poses, in order
+    vias = [np.asarray(r["q"]) for _, r in sorted(found, key=lambda x: x[0]) if r["feasible"]]
+    _set_exact(entry, ctx, clearance_problem, [qa, *vias, qb])
     return entry
+
+
+def _set_exact(entry: dict[str, Any], ctx: Context, problem: Any,
+               path: list[np.ndarray]) -> None:
+    exact = exact_path_clearance(ctx, problem, path)
+    entry["exact_clearance"] = exact.distance
+    entry["exact_pair"] = exact.pair
 
 
 def _refine(ctx: Context, problem: Any, clearance_problem: Any, qa: np.ndarray, qb: np.ndarray,
