@@ -110,6 +110,7 @@ phases:
         # hip well above the seat: moving right from a low hip drags the right thigh across
         # the seat frame (standing up straight, not already shifting right, measured better)
         - {point: pelvis_bottom, axis: z, min: 1.0, weight: 1.0e4}
+        - {point: pelvis_bottom, axis: y, min: -0.05, weight: 1.0e4}   # straight up first
       collision: {weight: 1.0e4, margin: 0.05}
   - name: move_right_inside
     contacts:
@@ -128,7 +129,7 @@ phases:
         base: {position: [0.15, -0.42, 1.12], rpy: [0.0, 0.3, 0.0]}   # over the right foot
     costs:
       orientation: {utorso: 10.0, pelvis: 5.0, l_foot: 5.0, r_foot: 5.0}   # torso square to the bar
-      contact_force: {l_foot: 1.0e-4}   # unload the left foot: it lifts next
+      contact_force: {l_foot: 1.0e-3}   # unload the left foot: it lifts next
       collision: {weight: 1.0e4, margin: 0.05}
   - name: left_foot_out
     contacts:

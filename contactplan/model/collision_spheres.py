@@ -185,17 +185,33 @@ POINT_CONTACT_REACH = 0.06  # m around a point contact where its link may touch 
 def touching_bodies(robot: RobotModel, spheres: SphereSet,
                     contacts: Iterable[tuple[str, str, str]],
                     cache: dict[str, np.ndarray] | None = None) -> list[set[str]]:
-    """Per sphere, the environment bodies it may touch: those of the contacts (frame, kind
-    "point" or "planar", body) made by its own joint's link or a neighbour's.
+    """Per sphere, the environment bodies it may touch, at any depth: those of the contacts
+    (frame, kind "point" or "planar", body) made by its own joint's link or a neighbour's.
 
     For a point contact only the spheres around the point may (within POINT_CONTACT_REACH
     of it): a chest resting on a bar may touch it, the torso's edges a hand's width away
-    may not sink into it. A planar contact's whole link (the foot) may touch its surface.
-    `cache` keeps the spheres-near-frame masks between calls.
+    may not sink into it (`resting_bodies` says which they may touch without sinking).
+    A planar contact's whole link (the foot) may touch its surface. `cache` keeps the
+    spheres-near-frame masks between calls.
     """
+    return _contact_bodies(robot, spheres, contacts, cache)[0]
+
+
+def resting_bodies(robot: RobotModel, spheres: SphereSet,
+                   contacts: Iterable[tuple[str, str, str]],
+                   cache: dict[str, np.ndarray] | None = None) -> list[set[str]]:
+    """Per sphere, the bodies of its link's point contacts that it may touch but not sink
+    into (the rest of a torso leaning on a bar): no collision margin, no penetration."""
+    return _contact_bodies(robot, spheres, contacts, cache)[1]
+
+
+def _contact_bodies(robot: RobotModel, spheres: SphereSet,
+                    contacts: Iterable[tuple[str, str, str]],
+                    cache: dict[str, np.ndarray] | None) -> tuple[list[set[str]], list[set[str]]]:
     model = robot.model
     cache = {} if cache is None else cache
     touching: list[set[str]] = [set() for _ in spheres.joint]
+    resting: list[set[str]] = [set() for _ in spheres.joint]
     for frame, kind, body in contacts:
         joint = robot.parent_joint(frame)
         near = {joint, int(model.parents[joint])} | {
@@ -207,6 +223,6 @@ def touching_bodies(robot: RobotModel, spheres: SphereSet,
                 cache[frame] = spheres_near_frame(robot, spheres, frame, POINT_CONTACT_REACH)
             around = cache[frame]
         for k, j in enumerate(spheres.joint):
-            if int(j) in near and (around is None or around[k]):
-                touching[k].add(body)
-    return touching
+            if int(j) in near:
+                (touching if around is None or around[k] else resting)[k].add(body)
+    return touching, [r - t for r, t in zip(resting, touching, strict=True)]

@@ -117,6 +117,12 @@ class Surface:
         xyz = np.asarray(xyz, dtype=float)
         return (xyz - self.origin) @ self.rotation[:, 2]
 
+    def closest(self, xyz: ArrayLike) -> FloatArray:
+        """The point of the face (the rectangle, not its plane) nearest to world point `xyz`."""
+        uv = np.clip(self.to_uv(xyz), -np.asarray(self.half_extents),
+                     np.asarray(self.half_extents))
+        return self.point(uv)
+
     def contains(self, uv: ArrayLike, margin: float = 0.0) -> bool | NDArray[np.bool_]:
         """Whether `uv` ((2,) or (N, 2)) lies on the face, at least `margin` from its edges."""
         uv = np.asarray(uv, dtype=float)

@@ -125,9 +125,11 @@ def judge(ctx: Context, problem: PoseProblem, q: np.ndarray) -> dict[str, Any]:
 
 
 def _target(contact, position: np.ndarray) -> np.ndarray:
-    """Where a force point should be: its target, or its projection on the surface."""
-    if contact.kind == "point" and contact.position is not None:
-        return contact.position
+    """Where a force point should be: its target, or the nearest point of its surface (a
+    free point contact's face; a sole corner's plane)."""
+    if contact.kind == "point":
+        return contact.position if contact.position is not None else \
+            contact.surface.closest(position)
     normal = contact.surface.normal
     return position - normal * float(normal @ (position - contact.surface.origin))
 

@@ -20,6 +20,7 @@ import placo
 
 from contactplan.model.collision_spheres import (
     SphereSet,
+    resting_bodies,
     sphere_jacobians,
     sphere_positions,
     touching_bodies,
@@ -91,10 +92,9 @@ def contact_errors(robot: RobotModel, contacts: list[ContactTarget]) -> list[flo
     for c in contacts:
         if c.kind == "point":
             p = robot.position(c.frame)
-            if c.position is not None:
-                errors.append(float(np.linalg.norm(p - c.position)))
-            else:
-                errors.append(abs(float(c.surface.normal @ (p - c.surface.origin))))
+            # a free point contact may be anywhere on its face, not off its edge in the plane
+            target = c.position if c.position is not None else c.surface.closest(p)
+            errors.append(float(np.linalg.norm(p - target)))
             continue
         worst = 0.0
         for corner in c.force_frames:
@@ -132,6 +132,7 @@ class _Setup:
     nominal: placo.Expression  # joints (b varies)
     contact_force: list[tuple[placo.Expression, float]]  # forces of named contacts, weights
     excluded: np.ndarray | None  # (spheres, bodies) exclusion mask for the collision query
+    resting: tuple[np.ndarray, np.ndarray] | None  # spheres resting on contact bodies, mask
     surfaces: list[_SurfaceAxes]  # per contact
     moment: placo.Expression = field(default_factory=placo.Expression)  # reused every QP
 
@@ -253,6 +254,7 @@ class _Rows:
 
 
 HARD_WEIGHT = 1e4  # weight of the equalities when a QP is retried with them soft
+RESTING_MARGIN = 0.01  # m a link resting on its contact's body is held off it (not sunk in)
 
 
 class PostureOptimizer:
@@ -292,10 +294,11 @@ class PostureOptimizer:
                     contact_force.append((_expr(blocks.on_f(k, np.eye(3)), np.zeros(3)), weight))
                 k += 1
         inequalities = np.vstack([boxes, joints, -joints, eye, -eye])
-        excluded = None
+        excluded = resting = None
         if self.spheres is not None:
             excluded = self.env.exclusion_mask(
                 len(self.spheres.radius), exclude_per_point=self._exclusions(problem))
+            resting = self._resting_for(problem)
         return _Setup(
             problem=problem,
             blocks=blocks,
@@ -308,6 +311,7 @@ class PostureOptimizer:
             nominal=_expr(joints, np.zeros(robot.nj)),
             contact_force=contact_force,
             excluded=excluded,
+            resting=resting,
             surfaces=[_SurfaceAxes.of(c) for c in problem.contacts],
         )
 
@@ -432,19 +436,49 @@ class PostureOptimizer:
         # collision: hinge on the signed distance of robot spheres to the environment
         if self.spheres is not None and costs.collision_weight > 0:
             positions = sphere_positions(robot, self.spheres)
-            distance, grad, rows = self._near(problem, positions, costs.collision_margin)
+            deficit, grad, rows = self._near(problem, positions, costs.collision_margin)
             if len(rows):
                 jac = sphere_jacobians(robot, self.spheres, positions, rows)
                 a = np.einsum("ni,niv->nv", grad, jac)
-                soft(blocks.on_dq(a), distance - costs.collision_margin, costs.collision_weight)
+                soft(blocks.on_dq(a), deficit, costs.collision_weight)
 
     def _near(self, problem: PoseProblem, positions: np.ndarray, margin: float
               ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Spheres (at `positions`) closer than `margin` to a body they may not touch."""
+        """Spheres (at `positions`) closer than `margin` to a body they may not touch, or
+        than RESTING_MARGIN to a body they may only rest on: (distance - that margin,
+        gradient, sphere)."""
         assert self.spheres is not None
-        found = self.env.nearest(positions, self.spheres.radius, self._excluded(problem))
+        radius = self.spheres.radius
+        found = self.env.nearest(positions, radius, self._excluded(problem))
         rows = np.flatnonzero(found.distance < margin)
-        return found.distance[rows], found.gradient(rows), rows
+        deficit, grad = found.distance[rows] - margin, found.gradient(rows)
+        resting, mask = self._resting(problem)
+        if len(resting):
+            on = self.env.nearest(positions[resting], radius[resting], mask)
+            sunk = np.flatnonzero(on.distance < RESTING_MARGIN)
+            if len(sunk):
+                deficit = np.concatenate([deficit, on.distance[sunk] - RESTING_MARGIN])
+                grad = np.vstack([grad, on.gradient(sunk)])
+                rows = np.concatenate([rows, resting[sunk]])
+        return deficit, grad, rows
+
+    def _resting(self, problem: PoseProblem) -> tuple[np.ndarray, np.ndarray]:
+        """The spheres that may rest on a contact's body (no margin, no sinking in), and the
+        query mask that keeps only those bodies for them (cached while solving)."""
+        if self._setup is not None and self._setup.problem is problem:
+            assert self._setup.resting is not None
+            return self._setup.resting
+        return self._resting_for(problem)
+
+    def _resting_for(self, problem: PoseProblem) -> tuple[np.ndarray, np.ndarray]:
+        assert self.spheres is not None
+        resting = resting_bodies(self.robot, self.spheres, self._contact_list(problem),
+                                 self._around_cache)
+        rows = np.array([k for k, bodies in enumerate(resting) if bodies], dtype=np.intp)
+        names = set(self.env.distance_names)
+        mask = self.env.exclusion_mask(len(rows), exclude_per_point=[
+            names - resting[k] for k in rows])
+        return rows, mask
 
     def _excluded(self, problem: PoseProblem) -> np.ndarray:
         """The collision exclusion mask of `problem` (cached while it is being solved)."""
@@ -461,13 +495,19 @@ class PostureOptimizer:
         assert self.spheres is not None
         return self._near(problem, sphere_positions(self.robot, self.spheres), margin)
 
+    @staticmethod
+    def _contact_list(problem: PoseProblem) -> list[tuple[str, str, str]]:
+        return [(c.frame, c.kind, c.surface.body) for c in problem.contacts]
+
     def _exclusions(self, problem: PoseProblem) -> list[set[str]]:
-        """Each sphere ignores the bodies its link (or a neighbour) is in contact with (around
-        the point, for a point contact: see `touching_bodies`)."""
+        """Each sphere ignores, in the margin query, the bodies its link (or a neighbour) is
+        in contact with: around a point contact it may touch them (`touching_bodies`), the
+        rest of the link may rest on them (`resting_bodies`, checked without a margin)."""
         assert self.spheres is not None
-        return touching_bodies(self.robot, self.spheres,
-                               [(c.frame, c.kind, c.surface.body) for c in problem.contacts],
-                               self._around_cache)
+        contacts = self._contact_list(problem)
+        touching = touching_bodies(self.robot, self.spheres, contacts, self._around_cache)
+        resting = resting_bodies(self.robot, self.spheres, contacts, self._around_cache)
+        return [t | r for t, r in zip(touching, resting, strict=True)]
 
     def worst_penetration(self, problem: PoseProblem) -> tuple[float, str | None]:
         """Smallest signed distance [m] of any robot sphere to a body it must not touch."""
@@ -475,11 +515,18 @@ class PostureOptimizer:
             return float("inf"), None
         positions = sphere_positions(self.robot, self.spheres)
         found = self.env.nearest(positions, self.spheres.radius, self._excluded(problem))
-        distance = found.distance
+        distance, column = found.distance, found.column
         if not len(distance):
             return float("inf"), None
+        resting, mask = self._resting(problem)
+        if len(resting):  # sinking into a body a link may rest on counts too
+            on = self.env.nearest(positions[resting], self.spheres.radius[resting], mask)
+            distance, column = distance.copy(), column.copy()
+            deeper = on.distance < distance[resting]
+            distance[resting[deeper]] = on.distance[deeper]
+            column[resting[deeper]] = on.column[deeper]
         i = int(np.argmin(distance))
-        name = self.env.distance_names[int(found.column[i])] if np.isfinite(distance[i]) else None
+        name = self.env.distance_names[int(column[i])] if np.isfinite(distance[i]) else None
         return float(distance[i]), f"{self.spheres.link[i]}/{name}"
 
     def _nominal_rotation(self, problem: PoseProblem, frame: str) -> np.ndarray:
@@ -563,7 +610,6 @@ def pose_cost_terms(optimizer: PostureOptimizer, problem: PoseProblem, q: np.nda
             hinge += h.weight * min(h.max - value, 0.0) ** 2
     terms["keep_out"] = hinge
     if optimizer.spheres is not None and costs.collision_weight > 0:
-        distance, _, _ = optimizer._collisions(problem, costs.collision_margin)
-        terms["collision"] = costs.collision_weight * float(
-            np.sum((distance - costs.collision_margin) ** 2))
+        deficit, _, _ = optimizer._collisions(problem, costs.collision_margin)
+        terms["collision"] = costs.collision_weight * float(np.sum(deficit**2))
     return terms
