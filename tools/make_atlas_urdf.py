@@ -29,7 +29,11 @@ Vec = tuple[float, float, float]
 # Collision design (metres, in each link's own frame; the same shapes are the visuals).
 # ---------------------------------------------------------------------------------------------
 PELVIS_BOX = ((0.0, 0.0, -0.035), (0.24, 0.30, 0.23))  # centre, size: z in [-0.15, 0.08]
-TORSO_BOX = ((-0.02, 0.0, 0.35), (0.40, 0.40, 0.66))  # x in [-0.22, 0.18], z in [0.02, 0.68]
+# The torso is two boxes: the chest (front, up to the neck) and the backpack behind it, whose
+# top is at shoulder height. One 0.40 m deep box to the neck put the back edge of a torso
+# leaning on a bar 8 cm higher than the real robot's and would not pass under a cab roof rail.
+TORSO_BOX = ((0.065, 0.0, 0.35), (0.23, 0.40, 0.66))  # chest: x in [-0.05, 0.18], z in [0.02, 0.68]
+BACKPACK_BOX = ((-0.135, 0.0, 0.285), (0.17, 0.40, 0.53))  # x in [-0.22, -0.05], z in [0.02, 0.55]
 HEAD_BOX = ((-0.03, 0.0, 0.03), (0.18, 0.18, 0.20))
 SHOULDER_SPHERE_R = 0.10  # actuator housing at the shoulder roll joint (scap origin)
 SCAP_R = 0.075
@@ -135,7 +139,7 @@ def collision_design(figures: dict[str, Any]) -> dict[str, list[Shape]]:
     """Primitive collision shapes of every link that can touch the environment."""
     shapes: dict[str, list[Shape]] = {
         "pelvis": [Box(*PELVIS_BOX)],
-        "utorso": [Box(*TORSO_BOX)],
+        "utorso": [Box(*TORSO_BOX), Box(*BACKPACK_BOX)],
         "head": [Box(*HEAD_BOX)],
     }
     for s in ("l", "r"):

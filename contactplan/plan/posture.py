@@ -272,7 +272,7 @@ class _Rows:
 
 
 HARD_WEIGHT = 1e4  # weight of the equalities when a QP is retried with them soft
-RESTING_MARGIN = 0.01  # m a link resting on its contact's body is held off it (not sunk in)
+RESTING_MARGIN = 0.0  # m a link resting on its contact's body is held off it (not sunk in)
 
 
 class PostureOptimizer:

@@ -54,16 +54,29 @@
       <inertia ixx="1.577" ixy="-0.032" ixz="0.102" iyy="1.602" iyz="0.047" izz="0.565" />
     </inertial>
     <visual>
-      <origin xyz="-0.02 0 0.35" rpy="0 0 0" />
+      <origin xyz="0.065 0 0.35" rpy="0 0 0" />
       <geometry>
-        <box size="0.4 0.4 0.66" />
+        <box size="0.23 0.4 0.66" />
       </geometry>
       <material name="body" />
     </visual>
     <collision>
-      <origin xyz="-0.02 0 0.35" rpy="0 0 0" />
+      <origin xyz="0.065 0 0.35" rpy="0 0 0" />
       <geometry>
-        <box size="0.4 0.4 0.66" />
+        <box size="0.23 0.4 0.66" />
+      </geometry>
+    </collision>
+    <visual>
+      <origin xyz="-0.135 0 0.285" rpy="0 0 0" />
+      <geometry>
+        <box size="0.17 0.4 0.53" />
+      </geometry>
+      <material name="body" />
+    </visual>
+    <collision>
+      <origin xyz="-0.135 0 0.285" rpy="0 0 0" />
+      <geometry>
+        <box size="0.17 0.4 0.53" />
       </geometry>
     </collision>
   </link>
