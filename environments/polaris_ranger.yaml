@@ -36,8 +36,8 @@ bodies:
     color: [0.85, 0.55, 0.15, 1.0]
   - name: seat_frame           # outboard hip bolster beside the hip; its top is a wrist contact
     shape: box
-    size: [0.50, 0.06, 0.22]   # x -0.30..0.20, y -0.34..-0.28, z 0.75..0.97
-    position: [-0.05, -0.31, 0.86]
+    size: [0.50, 0.06, 0.15]   # x -0.30..0.20, y -0.34..-0.28, z 0.75..0.90
+    position: [-0.05, -0.31, 0.825]
     friction: 0.6
     color: [0.3, 0.3, 0.32, 1.0]
   - name: seat_back

@@ -102,14 +102,14 @@ phases:
         joints: {back_bky: 0.45, l_leg_hpy: -1.6, r_leg_hpy: -1.5, l_leg_kny: 1.7, r_leg_kny: 1.5,
                  l_leg_aky: -0.3, r_leg_aky: -0.3, r_leg_hpx: -0.35}
     costs:
-      orientation: {utorso: 100.0, pelvis: 100.0, l_foot: 5.0, r_foot: 5.0}   # torso square to the bar
+      orientation: {utorso: 100.0, pelvis: 100.0, l_foot: 5.0, r_foot: 5.0}   # square, not rolled
       keep_out:                                # the paper's geometry costs
         - {point: l_knee, axis: x, max: 0.5, weight: 100.0}     # left knee behind the dash
         - {point: l_elbow, axis: z, min: 1.0, weight: 10.0}     # elbows up, off the seat
         - {point: r_elbow, axis: z, min: 1.0, weight: 10.0}
-        # hip well above the seat: moving right from a low hip drags the right thigh across
-        # the seat frame (standing up straight, not already shifting right, measured better)
-        - {point: pelvis_bottom, axis: z, min: 1.0, weight: 1.0e4}
+        # hip above the seat frame (top 0.90): moving right from a low hip drags the right
+        # thigh across it (standing up straight, not already shifting right, measured better)
+        - {point: pelvis_bottom, axis: z, min: 0.93, weight: 1.0e4}
         - {point: pelvis_bottom, axis: y, min: -0.05, weight: 1.0e4}   # straight up first
       collision: {weight: 1.0e4, margin: 0.05}
   - name: move_right_inside
@@ -126,9 +126,9 @@ phases:
     # the dashboard and push the chest off the bar, so the arms stay free (see docs)
     nominal:
       - like: stand_up_inside
-        base: {position: [0.25, -0.45, 1.12], rpy: [0.0, 0.3, 0.0]}   # over the right foot
+        base: {position: [0.25, -0.45, 1.12], rpy: [0.0, 0.3, 0.0]}   # over the right sole
     costs:
-      orientation: {utorso: 100.0, pelvis: 100.0, l_foot: 5.0, r_foot: 5.0}   # torso square to the bar
+      orientation: {utorso: 100.0, pelvis: 100.0, l_foot: 5.0, r_foot: 5.0}   # square, not rolled
       contact_force: {l_foot: 1.0e-4}   # unload the left foot: it lifts next
       collision: {weight: 1.0e4, margin: 0.05}
   - name: left_foot_out
@@ -147,7 +147,7 @@ phases:
       - like: move_right_inside
         base: {position: [0.15, -0.40, 1.15], rpy: [0.0, 0.3, 0.0]}
     costs:
-      orientation: {utorso: 100.0, pelvis: 100.0, l_foot: 5.0, r_foot: 5.0}   # torso square to the bar
+      orientation: {utorso: 100.0, pelvis: 100.0, l_foot: 5.0, r_foot: 5.0}   # square, not rolled
       collision: {weight: 1.0e4, margin: 0.05}
   - name: stand_up
     contacts:

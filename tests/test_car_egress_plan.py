@@ -148,3 +148,24 @@ def test_the_torso_rests_on_the_bar_without_sinking_into_it(loaded: LoadedTask,
             assert min(pt[8] for pt in points) > -0.015, record["id"]
     finally:
         p.disconnect(cid)
+
+
+def test_the_chest_lies_on_the_bar_face_not_above_it(loaded: LoadedTask, plan: dict) -> None:
+    """A free point contact is on its face's rectangle, not merely its plane: pinocchio's
+    chest frame, against the bar box of the environment file, is on the back face within
+    1 mm in every leaning pose (the chest floated up to 4 cm above the 5 cm face before)."""
+    model, data = urdf_model(plan)
+    chest = model.getFrameId("chest")
+    bar = next(b for b in loaded.environment.bodies if b.name == "dash_bar")
+    assert not any(bar.rpy)
+    half = 0.5 * np.asarray(bar.size)
+    centre = np.asarray(bar.position)
+    leaning = [r for r in _chosen(plan) + transition_records(plan)
+               if r["feasible"] and any(c["contact"] == "chest" for c in r["contacts"])]
+    assert len(leaning) >= 3
+    for record in leaning:
+        pin.framesForwardKinematics(model, data, np.array(record["q"]))
+        x, y, z = data.oMf[chest].translation - centre
+        assert x == pytest.approx(-half[0], abs=1e-3), record["id"]  # on the back face's plane
+        assert abs(y) <= half[1] + 1e-3, record["id"]
+        assert abs(z) <= half[2] + 1e-3, record["id"]  # and within its height

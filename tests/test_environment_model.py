@@ -388,7 +388,7 @@ SEATED_JOINTS = {
     "l_leg_hpy": -1.5559, "l_leg_kny": 1.553, "l_leg_aky": 0.003,
     "r_leg_hpy": -1.5559, "r_leg_kny": 1.553, "r_leg_aky": 0.003,
     "l_arm_shz": -0.8794, "l_arm_shx": -0.9613, "l_arm_ely": 0.8316, "l_arm_elx": 2.2358,
-    "r_arm_shz": -0.7854, "r_arm_shx": 1.2708, "r_arm_ely": 2.6873, "r_arm_elx": -1.3021,
+    "r_arm_shz": -0.2866, "r_arm_shx": 1.4344, "r_arm_ely": 2.4568, "r_arm_elx": -0.7216,
 }  # fmt: skip
 
 

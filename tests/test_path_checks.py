@@ -8,9 +8,11 @@ import networkx as nx
 import numpy as np
 
 from contactplan.model.collision_spheres import (
+    resting_bodies,
     robot_spheres,
     sphere_positions,
     spheres_near_frame,
+    touching_bodies,
 )
 from contactplan.model.robot import RobotModel
 from contactplan.plan.graph import NodeData, best_sequence, pose_layers
@@ -95,3 +97,24 @@ def test_only_the_body_around_a_point_contact_may_touch_its_surface() -> None:
     chest = robot.position(robot.frame_of("chest"))
     gap = np.linalg.norm(sphere_positions(robot, spheres) - chest, axis=1) - spheres.radius
     assert np.array_equal(near, gap < 0.06)
+
+
+def test_the_rest_of_a_point_contacts_link_may_rest_on_its_body() -> None:
+    """Around the chest point the torso may touch the bar at any depth; the rest of the torso
+    may only rest on it (no margin, no sinking), like its neighbours; the limbs may do
+    neither; a planar contact's whole link touches its surface."""
+    loaded = load_task(TASK)
+    robot = RobotModel(loaded.urdf_path, loaded.robot)
+    spheres = robot_spheres(robot)
+    contacts = [("chest", "point", "dash_bar"), ("l_foot_sole", "planar", "floor_pan")]
+    touching = touching_bodies(robot, spheres, contacts)
+    resting = resting_bodies(robot, spheres, contacts)
+    near = spheres_near_frame(robot, spheres, robot.frame_of("chest"), 0.06)
+    for k, link in enumerate(spheres.link):
+        assert ("dash_bar" in touching[k]) == bool(near[k])  # touching: around the point only
+        if link == "utorso":
+            assert ("dash_bar" in resting[k]) == (not near[k])
+        elif link == "l_foot":
+            assert touching[k] == {"floor_pan"} and not resting[k]
+        elif link.startswith(("l_", "r_")) and not link.endswith("scap"):  # limbs: neither
+            assert "dash_bar" not in resting[k]

@@ -272,7 +272,7 @@ class _Rows:
 
 
 HARD_WEIGHT = 1e4  # weight of the equalities when a QP is retried with them soft
-RESTING_MARGIN = 0.0  # m a link resting on its contact's body is held off it (not sunk in)
+RESTING_MARGIN = 0.0  # m kept between a resting link and its contact's body: on it, not in it
 
 
 class PostureOptimizer:
