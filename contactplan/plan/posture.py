@@ -21,6 +21,7 @@ import placo
 from contactplan.model.collision_spheres import (
     SphereSet,
     joint_placements,
+    resting_bodies,
     sphere_jacobians,
     sphere_positions,
     touching_bodies,
@@ -110,10 +111,9 @@ def contact_errors(robot: RobotModel, contacts: list[ContactTarget]) -> list[flo
     for c in contacts:
         if c.kind == "point":
             p = robot.position(c.frame)
-            if c.position is not None:
-                errors.append(float(np.linalg.norm(p - c.position)))
-            else:
-                errors.append(abs(float(c.surface.normal @ (p - c.surface.origin))))
+            # a free point contact may be anywhere on its face, not off its edge in the plane
+            target = c.position if c.position is not None else c.surface.closest(p)
+            errors.append(float(np.linalg.norm(p - target)))
             continue
         worst = 0.0
         for corner in c.force_frames:
@@ -151,6 +151,7 @@ class _Setup:
     nominal: placo.Expression  # joints (b varies)
     contact_force: list[tuple[placo.Expression, float]]  # forces of named contacts, weights
     excluded: np.ndarray | None  # (spheres, bodies) exclusion mask for the collision query
+    resting: tuple[np.ndarray, np.ndarray] | None  # spheres resting on contact bodies, mask
     surfaces: list[_SurfaceAxes]  # per contact
     frame_ids: list[tuple[int, int]]  # per contact: pinocchio ids of its frame and its anchor
     force_frame_ids: list[int]  # per force point
@@ -336,6 +337,7 @@ class _Rows:
 
 
 HARD_WEIGHT = 1e4  # weight of the equalities when a QP is retried with them soft
+RESTING_MARGIN = 0.0  # m kept between a resting link and its contact's body: on it, not in it
 
 
 @dataclass(eq=False)
@@ -364,6 +366,8 @@ class PostureOptimizer:
         self._around_cache: dict[str, np.ndarray] = {}
         self._mask_cache: dict[tuple[tuple[str, str, str], ...], np.ndarray] = {}
         self._far: dict[int, _FarBounds] = {}  # per exclusion mask (they are cached, read-only)
+        self._resting_cache: dict[tuple[tuple[str, str, str], ...],
+                                  tuple[np.ndarray, np.ndarray]] = {}
 
     def _setup_for(self, problem: PoseProblem) -> _Setup:
         """The rows shared by the QPs of one solve (rebuilt for every solve)."""
@@ -388,9 +392,10 @@ class PostureOptimizer:
                     contact_force.append((_expr(blocks.on_f(k, np.eye(3)), np.zeros(3)), weight))
                 k += 1
         inequalities = np.vstack([boxes, joints, -joints, eye, -eye])
-        excluded = None
+        excluded = resting = None
         if self.spheres is not None:
             excluded = self._exclusion_mask(problem)
+            resting = self._resting_for(problem)
         return _Setup(
             problem=problem,
             blocks=blocks,
@@ -403,6 +408,7 @@ class PostureOptimizer:
             nominal=_expr(joints, np.zeros(robot.nj)),
             contact_force=contact_force,
             excluded=excluded,
+            resting=resting,
             surfaces=[_SurfaceAxes.of(c) for c in problem.contacts],
             frame_ids=[(robot.frame_id(c.frame), robot.frame_id(c.anchor))
                        for c in problem.contacts],
@@ -553,32 +559,45 @@ class PostureOptimizer:
         if self.spheres is not None and costs.collision_weight > 0:
             placements = joint_placements(robot, self.spheres)  # for centres and Jacobians
             positions = sphere_positions(robot, self.spheres, placements)
-            distance, grad, rows = self._near(problem, positions, costs.collision_margin)
+            deficit, grad, rows = self._near(problem, positions, costs.collision_margin)
             if len(rows):
                 jac = sphere_jacobians(robot, self.spheres, positions, rows, placements)
                 a = np.einsum("ni,niv->nv", grad, jac)
-                soft(blocks.on_dq(a), distance - costs.collision_margin, costs.collision_weight)
+                soft(blocks.on_dq(a), deficit, costs.collision_weight)
 
     def _near(self, problem: PoseProblem, positions: np.ndarray, margin: float
               ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Spheres (at `positions`) closer than `margin` to a body they may not touch.
+        """Spheres (at `positions`) closer than `margin` to a body they may not touch, or
+        than RESTING_MARGIN to a body they may only rest on: (distance - that margin,
+        gradient, sphere).
 
-        Only the spheres that may be that close are queried (`_FarBounds`: a sphere whose
-        distance was d where it was last queried is at least d - (how far it has moved since)
-        from every body now). The query of a sphere gives its distance, nearest body and
+        Only the spheres that may be within the margin are queried (`_FarBounds`: a sphere
+        whose distance was d where it was last queried is at least d - (how far it has moved
+        since) from every body now). The query of a sphere gives its distance, nearest body and
         gradient to the last bit whichever other spheres it is asked with, so the rows, their
-        distances and gradients are those of querying every sphere.
+        distances and gradients are those of querying every sphere. The resting spheres (a
+        few dozen, on their contact's body only) are queried every time.
         """
         assert self.spheres is not None
         excluded = self._excluded(problem)
         state, step = self._far_bounds(excluded, positions)
         # `not (far enough)` rather than `close`: a nan position is queried, never skipped
         ask = np.flatnonzero(~(state.far - step > margin + BOUND_SLACK))
-        if not len(ask):
-            return np.zeros(0), np.zeros((0, 3)), ask
-        found = self._query(state, excluded, positions, ask)
-        near = np.flatnonzero(found.distance < margin)
-        return found.distance[near], found.gradient(near), ask[near]
+        deficit, grad, rows = np.zeros(0), np.zeros((0, 3)), ask[:0]
+        if len(ask):
+            found = self._query(state, excluded, positions, ask)
+            near = np.flatnonzero(found.distance < margin)
+            deficit, grad, rows = found.distance[near] - margin, found.gradient(near), ask[near]
+        resting, mask = self._resting(problem)
+        if len(resting):
+            radius = self.spheres.radius
+            on = self.env.nearest(positions[resting], radius[resting], mask)
+            sunk = np.flatnonzero(on.distance < RESTING_MARGIN)
+            if len(sunk):
+                deficit = np.concatenate([deficit, on.distance[sunk] - RESTING_MARGIN])
+                grad = np.vstack([grad, on.gradient(sunk)])
+                rows = np.concatenate([rows, resting[sunk]])
+        return deficit, grad, rows
 
     def _far_bounds(self, excluded: np.ndarray, positions: np.ndarray
                     ) -> tuple[_FarBounds, np.ndarray]:
@@ -601,6 +620,27 @@ class PostureOptimizer:
         state.far[ask] = found.distance
         state.points[ask] = positions[ask]
         return found
+
+    def _resting(self, problem: PoseProblem) -> tuple[np.ndarray, np.ndarray]:
+        """The spheres that may rest on a contact's body (no margin, no sinking in), and the
+        query mask that keeps only those bodies for them (cached while solving)."""
+        if self._setup is not None and self._setup.problem is problem:
+            assert self._setup.resting is not None
+            return self._setup.resting
+        return self._resting_for(problem)
+
+    def _resting_for(self, problem: PoseProblem) -> tuple[np.ndarray, np.ndarray]:
+        assert self.spheres is not None
+        key = tuple(self._contact_list(problem))
+        if key not in self._resting_cache:
+            resting = resting_bodies(self.robot, self.spheres, list(key), self._around_cache)
+            rows = np.array([k for k, bodies in enumerate(resting) if bodies], dtype=np.intp)
+            names = set(self.env.distance_names)
+            mask = self.env.exclusion_mask(len(rows), exclude_per_point=[
+                names - resting[k] for k in rows])
+            mask.setflags(write=False)
+            self._resting_cache[key] = (rows, mask)
+        return self._resting_cache[key]
 
     def _excluded(self, problem: PoseProblem) -> np.ndarray:
         """The collision exclusion mask of `problem` (cached while it is being solved)."""
@@ -630,13 +670,19 @@ class PostureOptimizer:
         assert self.spheres is not None
         return self._near(problem, sphere_positions(self.robot, self.spheres), margin)
 
+    @staticmethod
+    def _contact_list(problem: PoseProblem) -> list[tuple[str, str, str]]:
+        return [(c.frame, c.kind, c.surface.body) for c in problem.contacts]
+
     def _exclusions(self, problem: PoseProblem) -> list[set[str]]:
-        """Each sphere ignores the bodies its link (or a neighbour) is in contact with (around
-        the point, for a point contact: see `touching_bodies`)."""
+        """Each sphere ignores, in the margin query, the bodies its link (or a neighbour) is
+        in contact with: around a point contact it may touch them (`touching_bodies`), the
+        rest of the link may rest on them (`resting_bodies`, checked without a margin)."""
         assert self.spheres is not None
-        return touching_bodies(self.robot, self.spheres,
-                               [(c.frame, c.kind, c.surface.body) for c in problem.contacts],
-                               self._around_cache)
+        contacts = self._contact_list(problem)
+        touching = touching_bodies(self.robot, self.spheres, contacts, self._around_cache)
+        resting = resting_bodies(self.robot, self.spheres, contacts, self._around_cache)
+        return [t | r for t, r in zip(touching, resting, strict=True)]
 
     def worst_penetration(self, problem: PoseProblem) -> tuple[float, str | None]:
         """Smallest signed distance [m] of any robot sphere to a body it must not touch.
@@ -660,7 +706,15 @@ class PostureOptimizer:
         i = int(np.argmin(distance))
         name = self.env.distance_names[int(found.columns(np.array([i]))[0])] \
             if np.isfinite(distance[i]) else None
-        return float(distance[i]), f"{self.spheres.link[int(ask[i])]}/{name}"
+        best, where = float(distance[i]), f"{self.spheres.link[int(ask[i])]}/{name}"
+        resting, mask = self._resting(problem)
+        if len(resting):  # sinking into a body a link may rest on counts too
+            on = self.env.nearest(positions[resting], self.spheres.radius[resting], mask)
+            j = int(np.argmin(on.distance))
+            if on.distance[j] < best:
+                body = self.env.distance_names[int(on.columns(np.array([j]))[0])]
+                best, where = float(on.distance[j]), f"{self.spheres.link[int(resting[j])]}/{body}"
+        return best, where
 
     def _nominal_rotation(self, problem: PoseProblem, frame: str) -> np.ndarray:
         cache = problem.__dict__.setdefault("_nominal_rotations", {})
@@ -743,7 +797,6 @@ def pose_cost_terms(optimizer: PostureOptimizer, problem: PoseProblem, q: np.nda
             hinge += h.weight * min(h.max - value, 0.0) ** 2
     terms["keep_out"] = hinge
     if optimizer.spheres is not None and costs.collision_weight > 0:
-        distance, _, _ = optimizer._collisions(problem, costs.collision_margin)
-        terms["collision"] = costs.collision_weight * float(
-            np.sum((distance - costs.collision_margin) ** 2))
+        deficit, _, _ = optimizer._collisions(problem, costs.collision_margin)
+        terms["collision"] = costs.collision_weight * float(np.sum(deficit**2))
     return terms
