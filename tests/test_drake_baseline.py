@@ -25,22 +25,24 @@ from contactplan.plan.evaluate import Context, build_problem, judge  # noqa: E40
 from contactplan.plan.posture import pose_cost_terms  # noqa: E402
 from contactplan.spec.project import load_task  # noqa: E402
 
-DATA = Path(__file__).parent / "data"
+ROOT = Path(__file__).resolve().parents[1]
 
 
 @pytest.mark.skipif(drake_available() is not None, reason=str(drake_available()))
 @pytest.mark.parametrize(
     ("task", "phase", "candidate", "joint_tolerance"),
-    [("squat_task.yaml", 1, 0, 5e-3), ("seated_foot_out.yaml", 1, 1, 3e-2)],
+    [("tests/data/squat_task.yaml", 1, 0, 5e-3), ("tasks/car_egress.yaml", 1, 1, 3e-2)],
 )
 def test_snopt_reaches_our_optimum(task: str, phase: int, candidate: int,
                                    joint_tolerance: float) -> None:
-    """squat: targeted planar feet; seated: 5 contacts, untargeted wrists (in-rectangle rows).
+    """squat: targeted planar feet; car egress right foot out: 5 contacts, seated on the jig.
 
-    The seated candidate is one that both solvers find feasible (candidate 0 penetrates the
-    seat frame whoever solves it).
+    The seated candidate is one that both solvers find feasible (candidates 0, 2 and 3 put a
+    thigh into the seat frame whoever solves them). SNOPT fails on the seated foot-out test
+    task once its hip sits 3 cm forward on the jig (info 41 after one or two major iterations,
+    100 N off equilibrium), which is why that task is not used here.
     """
-    loaded = load_task(DATA / task)
+    loaded = load_task(ROOT / task)
     ctx = Context.from_task(loaded)
     nominals = nominal_configurations(loaded, ctx.robot)
     descriptor = phase_candidates(loaded, ctx.env, phase, nominals[phase])[candidate]
@@ -54,9 +56,11 @@ def test_snopt_reaches_our_optimum(task: str, phase: int, candidate: int,
     ours = ctx.optimizer.solve(problem)
 
     # SNOPT's optimality test may not pass where a resting link's hinge (no margin) is active:
-    # the cost is not smooth there. Its iteration limit (info 32) at a feasible point that
-    # matches ours is then the same answer.
-    assert theirs.success or theirs.message == "SNOPT info 32", theirs.message
+    # the cost is not smooth there. Its iteration limit (info 32) or "current point cannot be
+    # improved" (info 41) at a feasible point that matches ours (asserted below: equilibrium by
+    # pinocchio, contacts, no violation, same cost and joints) is then the same answer.
+    assert theirs.success or theirs.message in ("SNOPT info 32", "SNOPT info 41"), \
+        theirs.message
     assert theirs.iterations > 0  # major iterations, read from SNOPT's print file
     frames = [f for c in problem.contacts for f in c.force_frames]
     assert independent_base_residual(loaded.urdf_path, theirs.q, frames, theirs.forces) < 1e-2

@@ -68,7 +68,7 @@ def test_edit_keeps_comments_and_layout():
     # only lines of the first nominal pose changed, and the comment inside its flow mapping
     # stays on its line
     lines = text.splitlines()
-    first = lines.index("      - base: {position: [0.0, 0.0, 1.02]}") + 1
+    first = lines.index("      - base: {position: [0.03, 0.0, 1.02]}") + 1
     assert _changed_lines(text, new) <= set(range(first, first + 5))
     assert "l_leg_aky: -0.6, r_leg_aky: -0.55,   # feet pulled back under the knees" in new
     assert all(len(line) <= 100 for line in new.splitlines())

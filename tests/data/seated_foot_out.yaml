@@ -7,13 +7,17 @@ environment: ../../environments/polaris_ranger.yaml
 phases:
   - name: sit
     contacts:
-      - {point: pelvis_bottom, surface: seat_jig.top, at: [0.0, 0.0]}
+      # 3 cm forward of the jig's centre: the pelvis box then ends 5 cm (not 2) before the lip.
+      # Putting the right foot out yaws the hip about 0.17 rad, which swings the box's rear
+      # left corner 2.7 cm back: from the centre it jams on the lip, and the hip ends carried
+      # by the lip and the thighs, off the jig top. The box still covers the whole jig top.
+      - {point: pelvis_bottom, surface: seat_jig.top, at: [0.03, 0.0]}
       - {point: l_foot, surface: floor_pan.top, kind: planar, yaw: 0.0, at: [0.03, -0.25]}
       - {point: r_foot, surface: floor_pan.top, kind: planar, yaw: 0.0, at: [0.03, -0.478]}
       - {point: l_wrist, surface: dash_bar.top}
       - {point: r_wrist, surface: seat_frame.top}
     nominal:
-      - base: {position: [0.0, 0.0, 1.02]}
+      - base: {position: [0.03, 0.0, 1.02]}
         joints: {l_leg_hpy: -1.5559, r_leg_hpy: -1.5559, l_leg_kny: 2.15, r_leg_kny: 2.15,
                  l_leg_aky: -0.55, r_leg_aky: -0.55,   # feet pulled back under the knees
                  l_arm_shz: -0.8794, l_arm_shx: -0.9613, l_arm_ely: 0.8316, l_arm_elx: 2.2358,
@@ -28,7 +32,7 @@ phases:
       collision: {weight: 1.0e4, margin: 0.01}
   - name: right_foot_out
     contacts:
-      - {point: pelvis_bottom, surface: seat_jig.top, at: [0.0, 0.0]}
+      - {point: pelvis_bottom, surface: seat_jig.top, at: [0.03, 0.0]}
       - {point: l_foot, surface: floor_pan.top, kind: planar, yaw: 0.0, at: [0.03, -0.25]}
       - point: r_foot
         kind: planar
