@@ -28,12 +28,6 @@ bodies:
     position: [0.0, 0.0, 0.845]
     friction: 1.0
     color: [0.85, 0.55, 0.15, 1.0]
-  - name: seat_jig_lip         # low stop behind the pelvis (4 cm above the jig top)
-    shape: box
-    size: [0.035, 0.30, 0.09]  # x -0.175..-0.14, y -0.15..0.15, z 0.82..0.91
-    position: [-0.1575, 0.0, 0.865]
-    friction: 1.0
-    color: [0.85, 0.55, 0.15, 1.0]
   - name: seat_frame           # outboard hip bolster beside the hip; its top is a wrist contact
     shape: box
     size: [0.50, 0.06, 0.15]   # x -0.30..0.20, y -0.34..-0.28, z 0.75..0.90

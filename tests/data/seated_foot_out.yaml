@@ -7,10 +7,9 @@ environment: ../../environments/polaris_ranger.yaml
 phases:
   - name: sit
     contacts:
-      # 3 cm forward of the jig's centre: the pelvis box then ends 5 cm (not 2) before the lip.
-      # Putting the right foot out yaws the hip about 0.17 rad, which swings the box's rear
-      # left corner 2.7 cm back: from the centre it jams on the lip, and the hip ends carried
-      # by the lip and the thighs, off the jig top. The box still covers the whole jig top.
+      # 3 cm forward of the jig's centre (the box still covers the whole jig top): tuned when
+      # a lip stood 2 cm behind the pelvis box, which the hip, yawing 0.17 rad as the right
+      # foot goes out, rode onto (docs/environment-polaris-ranger.md, known limits)
       - {point: pelvis_bottom, surface: seat_jig.top, at: [0.03, 0.0]}
       - {point: l_foot, surface: floor_pan.top, kind: planar, yaw: 0.0, at: [0.03, -0.25]}
       - {point: r_foot, surface: floor_pan.top, kind: planar, yaw: 0.0, at: [0.03, -0.478]}
