@@ -118,3 +118,21 @@ def test_the_rest_of_a_point_contacts_link_may_rest_on_its_body() -> None:
             assert touching[k] == {"floor_pan"} and not resting[k]
         elif link.startswith(("l_", "r_")) and not link.endswith("scap"):  # limbs: neither
             assert "dash_bar" not in resting[k]
+
+
+def test_a_support_pose_on_the_edge_of_its_feet_costs_the_penalty() -> None:
+    """Node cost in the pose graph: the pose cost, plus EDGE_SUPPORT_PENALTY for a candidate
+    whose support pose lost its force margin, so that any connected alternative wins."""
+    from contactplan.plan.planner import EDGE_SUPPORT_PENALTY, graph_pose_cost
+
+    assert graph_pose_cost({"pose_cost": 2.0, "support_margin": True}) == 2.0
+    assert graph_pose_cost({"pose_cost": 2.0}) == 2.0  # its transition lifts nothing
+    edge = graph_pose_cost({"pose_cost": 2.0, "support_margin": False})
+    assert edge == 2.0 + EDGE_SUPPORT_PENALTY
+    # cheaper by pose cost, dearer in the graph than a margin-keeping pose 100x its cost
+    layers = [[NodeData("a/edge", graph_pose_cost({"pose_cost": 1.0, "support_margin": False})),
+               NodeData("a/held", graph_pose_cost({"pose_cost": 100.0, "support_margin": True}))],
+              [NodeData("b/0", 0.0)]]
+    costs = pose_layers(layers, [np.zeros((2, 1))])
+    sequence, _ = best_sequence(costs)
+    assert [str(n) for n in sequence] == ["a/held", "b/0"]

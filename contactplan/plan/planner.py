@@ -44,6 +44,11 @@ from contactplan.spec.project import LoadedTask
 Progress = Callable[[int, int], None]
 
 
+# node cost added to a candidate whose support pose lost its force margin (~ a whole plan's
+# connectivity cost: any connected alternative is preferred)
+EDGE_SUPPORT_PENALTY = 1.0e4
+
+
 @dataclass
 class PhaseReport:
     """What a user wants to know about one phase's candidates."""
@@ -237,7 +242,23 @@ def candidate_support_poses(loaded: LoadedTask, descriptors: list[CandidateDescr
     for (record, _), support in zip(jobs, solved, strict=True):
         out[record["id"]] = support
         record["support_feasible"] = support["feasible"]
+        record["support_margin"] = bool(support["feasible"] and support["margin"])
     return out
+
+
+def usable_candidates(records: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """The candidates of one phase the pose graph may use: feasible, with a feasible support
+    pose when the next transition lifts contacts."""
+    return [r for r in records if r["feasible"] and r.get("support_feasible", True)]
+
+
+def graph_pose_cost(record: dict[str, Any]) -> float:
+    """A candidate's node cost in the pose graph: its pose cost, plus EDGE_SUPPORT_PENALTY when
+    its support pose could not keep the force margin. Such a support pose balances the body on
+    the edge of its feet: the body falls from it when it lags the plan by a centimetre, so the
+    sequence uses one only when every alternative costs more than the penalty."""
+    edge = not record.get("support_margin", True)
+    return float(record["pose_cost"]) + (EDGE_SUPPORT_PENALTY if edge else 0.0)
 
 
 def _unsupported_phases(loaded: LoadedTask, by_phase: list[list[dict[str, Any]]],
@@ -331,8 +352,7 @@ def disconnection(loaded: LoadedTask, by_phase: list[list[dict[str, Any]]]) -> s
     """Why no sequence crosses every phase: the first transition whose kept contacts slide
     between every pair of feasible poses (with the smallest slide found)."""
     tolerance = loaded.task.connectivity.kept_contact_tolerance or 0.0
-    usable = [[r for r in records if r["feasible"] and r.get("support_feasible", True)]
-              for records in by_phase]
+    usable = [usable_candidates(records) for records in by_phase]
     for k in range(len(by_phase) - 1):
         a, b = usable[k], usable[k + 1]
         kept = kept_contacts(loaded.task, k)
@@ -362,8 +382,7 @@ def best_pose_sequence(loaded: LoadedTask, by_phase: list[list[dict[str, Any]]],
     `checker`, the moves between consecutive poses are checked for collisions lazily and
     colliding ones penalised (plan/paths.py). Returns the sequence, its total cost
     (penalties included) and the value-iteration sweeps of the last search."""
-    layers = [[r for r in records if r["feasible"] and r.get("support_feasible", True)]
-              for records in by_phase]
+    layers = [usable_candidates(records) for records in by_phase]
     w1 = loaded.task.connectivity.contact_weight
     w2 = loaded.task.connectivity.joint_weight
     matrices = []
@@ -390,7 +409,7 @@ def best_pose_sequence(loaded: LoadedTask, by_phase: list[list[dict[str, Any]]],
         for (k, i, j), extra in penalties.items():
             edges[k][i, j] += extra
         # the cost arrays alone: a networkx graph of the same (pose_graph) is for inspection
-        costs = pose_layers([[NodeData(r["id"], r["pose_cost"]) for r in layer]
+        costs = pose_layers([[NodeData(r["id"], graph_pose_cost(r)) for r in layer]
                              for layer in layers], edges)
         _, _, sweeps = run_value_iteration(costs)
         sequence, total = best_sequence(costs)

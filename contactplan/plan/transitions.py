@@ -132,14 +132,15 @@ def support_pose(ctx: Context, descriptor: CandidateDescriptor, q_start: list[fl
     problem = dataclasses.replace(problem, q_nominal=q0)
     result = ctx.optimizer.solve(problem, q0=q0)
     verdict = judge(ctx, problem, result.q)
-    if verdict["violations"]:
+    held = not verdict["violations"]
+    if not held:
         # retry without the margin: a feasible pose on the support's edge beats none
         problem = dataclasses.replace(
             problem, contacts=[dataclasses.replace(c, force_min=0.0) for c in remaining]
             + unloaded)
         result = ctx.optimizer.solve(problem, q0=result.q)
         verdict = judge(ctx, problem, result.q)
-    return pose_record(ctx, problem, result.q, verdict, {"without": moving})
+    return pose_record(ctx, problem, result.q, verdict, {"without": moving, "margin": held})
 
 
 def support_in_worker(job: tuple[CandidateDescriptor, list[float], list[str]]
