@@ -44,16 +44,27 @@ def blend_clearance(ctx: Context, problem: Any, qa: np.ndarray, qb: np.ndarray
     """Smallest distance to the environment along the straight blend (sampled): the sphere
     model's (`worst_penetration`), or the exact distance to an obstacle where that is smaller
     (a roof tube between the spheres of a torso's edge)."""
+    worst, pair, _ = blend_clearances(ctx, problem, qa, qb)
+    return worst, pair
+
+
+def blend_clearances(ctx: Context, problem: Any, qa: np.ndarray, qb: np.ndarray
+                     ) -> tuple[float, str | None, Clearance]:
+    """`blend_clearance`, and the smallest exact clearance to any body on the same samples
+    (both come from one exact query per sample)."""
     worst, pair = float("inf"), None
+    exact = Clearance(float("inf"), None, None)
     for s in BLEND_SAMPLES:
         ctx.robot.update(blend(qa, qb, s))
         distance, where = ctx.optimizer.worst_penetration(problem)
-        obstacle = ctx.exact_clearances(problem)[1]
+        nearest, obstacle = ctx.exact_clearances(problem)
         if obstacle.distance < distance:
             distance, where = obstacle.distance, obstacle.pair
         if distance < worst:
             worst, pair = distance, where
-    return worst, pair
+        if nearest.distance < exact.distance:
+            exact = nearest
+    return worst, pair, exact
 
 
 def exact_path_clearance(ctx: Context, problem: Any, path: list[np.ndarray]) -> Clearance:
@@ -89,11 +100,11 @@ def via_pose(ctx: Context, keep: CandidateDescriptor, other: CandidateDescriptor
                                   candidate_id=f"{problem.candidate_id}/{label}")
     clearance_problem = dataclasses.replace(problem, contacts=touching)
     margin = problem.costs.collision_margin if problem.costs.collision_weight > 0 else 0.0
-    clearance, pair = blend_clearance(ctx, clearance_problem, qa, qb)
+    clearance, pair, exact = blend_clearances(ctx, clearance_problem, qa, qb)
     entry: dict[str, Any] = {"move": label, "blend_clearance": clearance, "blend_pair": pair,
-                             "pose": None, "poses": []}
+                             "pose": None, "poses": [], "exact_clearance": exact.distance,
+                             "exact_pair": exact.pair}
     if clearance >= 0.5 * margin:
-        _set_exact(entry, ctx, clearance_problem, [qa, qb])
         return entry
     found, _ = _refine(ctx, problem, clearance_problem, qa, qb, clearance, 0.0, 1.0,
                        0.5 * margin, REFINE_DEPTH, label)
@@ -104,17 +115,13 @@ def via_pose(ctx: Context, keep: CandidateDescriptor, other: CandidateDescriptor
         entry["via_clearance"] = min(r["_clearance"] for r in feasible)
     for _, r in found:
         r.pop("_clearance", None)
-    # the way the executor goes: through the feasible via poses, in order
+    # the way the executor goes: through the feasible via poses, in order (the straight
+    # blend's exact clearance stands when there are none)
     vias = [np.asarray(r["q"]) for _, r in sorted(found, key=lambda x: x[0]) if r["feasible"]]
-    _set_exact(entry, ctx, clearance_problem, [qa, *vias, qb])
+    if vias:
+        exact = exact_path_clearance(ctx, clearance_problem, [qa, *vias, qb])
+        entry["exact_clearance"], entry["exact_pair"] = exact.distance, exact.pair
     return entry
-
-
-def _set_exact(entry: dict[str, Any], ctx: Context, problem: Any,
-               path: list[np.ndarray]) -> None:
-    exact = exact_path_clearance(ctx, problem, path)
-    entry["exact_clearance"] = exact.distance
-    entry["exact_pair"] = exact.pair
 
 
 def _refine(ctx: Context, problem: Any, clearance_problem: Any, qa: np.ndarray, qb: np.ndarray,
