@@ -169,3 +169,18 @@ def test_the_chest_lies_on_the_bar_face_not_above_it(loaded: LoadedTask, plan: d
         assert x == pytest.approx(-half[0], abs=1e-3), record["id"]  # on the back face's plane
         assert abs(y) <= half[1] + 1e-3, record["id"]
         assert abs(z) <= half[2] + 1e-3, record["id"]  # and within its height
+
+
+def test_a_support_pose_says_why_it_lost_its_force_margin(plan: dict) -> None:
+    """Each support pose records whether the corner-force margin held and, when it did not,
+    the verdict of the attempt with the margin (the user's first question about a support
+    pose balanced on the edge of its feet); a pose that kept it has its corners pushing."""
+    categories = ("contact:", "equilibrium:", "torque:", "joint_limits:", "collision:")
+    supports = [t["support_pose"] for t in plan["transitions"] if t["support_pose"]]
+    assert supports
+    for support in supports:
+        reasons = support["margin_violations"]
+        assert bool(reasons) != support["margin"], support["id"]
+        assert all(r.startswith(categories) for r in reasons), reasons
+        margin_corners = [c for c in support["contacts"] if c["force_min"] > 0]
+        assert bool(margin_corners) == support["margin"], support["id"]

@@ -133,6 +133,7 @@ def support_pose(ctx: Context, descriptor: CandidateDescriptor, q_start: list[fl
     result = ctx.optimizer.solve(problem, q0=q0)
     verdict = judge(ctx, problem, result.q)
     held = not verdict["violations"]
+    margin_violations = list(verdict["violations"])  # why the margin could not be kept
     if not held:
         # retry without the margin: a feasible pose on the support's edge beats none
         problem = dataclasses.replace(
@@ -140,7 +141,9 @@ def support_pose(ctx: Context, descriptor: CandidateDescriptor, q_start: list[fl
             + unloaded)
         result = ctx.optimizer.solve(problem, q0=result.q)
         verdict = judge(ctx, problem, result.q)
-    return pose_record(ctx, problem, result.q, verdict, {"without": moving, "margin": held})
+    return pose_record(ctx, problem, result.q, verdict,
+                       {"without": moving, "margin": held,
+                        "margin_violations": margin_violations})
 
 
 def support_in_worker(job: tuple[CandidateDescriptor, list[float], list[str]]
