@@ -11,7 +11,8 @@
 # cores (raise `samples` to 50 for the paper's search; the plan is cached either way).
 # From stand_up_inside on, obstacles are kept 5 cm away (collision margin) instead of 1 cm:
 # the executed body deviates from the plan by a few centimetres and the cab roof is low.
-# Ours, not the paper's: a lean_forward phase between its phases 1 and 2, and the final
+# Ours, not the paper's: a lean_forward phase between its phases 1 and 2, a duck_under_rail
+# phase half way through its phase 3 (the move right along the bar), and the final
 # stand keeps the right foot where it is (the left one lands beside it), so the robot never
 # stands on one foot with its chest on the bar.
 #
@@ -112,6 +113,26 @@ phases:
         - {point: pelvis_bottom, axis: z, min: 0.93, weight: 1.0e4}
         - {point: pelvis_bottom, axis: y, min: -0.05, weight: 1.0e4}   # straight up first
       collision: {weight: 1.0e4, margin: 0.05}
+  - name: duck_under_rail
+    contacts:
+      - {point: chest, surface: dash_bar.back}
+      - {point: l_foot, surface: floor_pan.top, kind: planar, yaw: 0.0, at: [0.03, -0.25]}
+      - point: r_foot
+        kind: planar
+        surface: platform.top
+        anchor: r_foot_toe
+        yaw: -0.15
+        region: {name: platform_toe_area, samples: 40, skip: 1}
+    # half way along the bar, the torso passes under the roof rail: a pose of its own, with
+    # the collision costs and the exact obstacle check of a phase, keeps it clear of the rail
+    # (one straight move from standing inside to over the right foot grazed the rail, caught
+    # the torso on it and let the body lurch right when it came free; see docs)
+    nominal:
+      - like: stand_up_inside
+        base: {position: [0.12, -0.25, 1.10], rpy: [0.0, 0.3, 0.0]}   # half way, under the rail
+    costs:
+      orientation: {utorso: 100.0, pelvis: 100.0, l_foot: 5.0, r_foot: 5.0}   # square, not rolled
+      collision: {weight: 1.0e4, margin: 0.05}
   - name: move_right_inside
     contacts:
       - {point: chest, surface: dash_bar.back}
@@ -189,9 +210,14 @@ transitions:
     # is off the seat
     done_when: {force_above: {l_foot: 300.0}, tracking_error_below: 0.15}
   - from: stand_up_inside
-    to: move_right_inside
+    to: duck_under_rail
     motions:                                   # slide the chest right along the bar
-      - {move: pose, duration: 8.0}   # slowly: the body lags a fast sideways move by 20 cm
+      - {move: pose, duration: 5.0}   # slowly: the body lags a fast sideways move by 20 cm
+    done_when: {tracking_error_below: 0.15}
+  - from: duck_under_rail
+    to: move_right_inside
+    motions:
+      - {move: pose, duration: 5.0}
     done_when: {tracking_error_below: 0.15}
   - from: move_right_inside
     to: left_foot_out
