@@ -336,6 +336,7 @@ class _Rows:
         return qp, x
 
 
+MIN_TRUST_SCALE = 1e-3  # smallest trust-region factor on the step bounds
 HARD_WEIGHT = 1e4  # weight of the equalities when a QP is retried with them soft
 RESTING_MARGIN = 0.0  # m kept between a resting link and its contact's body: on it, not in it
 
@@ -758,7 +759,12 @@ class PostureOptimizer:
             # when the step stops shrinking, shrink the trust region so the iterates settle
             stalled = stalled + 1 if history and size > 0.7 * history[-1] else 0
             if stalled >= 3:
-                scale = max(scale * 0.5, 1e-3)
+                if scale <= MIN_TRUST_SCALE:
+                    # cycling at the smallest trust region: the hinges switch within a step
+                    # of MIN_TRUST_SCALE * step_joint, so this is as settled as they allow
+                    history.append(size)
+                    break
+                scale = max(scale * 0.5, MIN_TRUST_SCALE)
                 stalled = 0
             history.append(size)
             if size < s.tolerance:
