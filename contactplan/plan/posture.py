@@ -44,6 +44,9 @@ class PostureSettings:
     damping: float = 1e-3  # Levenberg-Marquardt weight on ||dq||^2
     tolerance: float = 1e-5  # stop when the step is this small (inf-norm)
     contact_tolerance: float = 1e-3
+    # stop a solve whose steps cycle at the smallest trust region (False: run it on to
+    # max_iterations, as before session 6; kept to compare the two)
+    stop_when_settled: bool = True
 
 
 @dataclass
@@ -759,7 +762,7 @@ class PostureOptimizer:
             # when the step stops shrinking, shrink the trust region so the iterates settle
             stalled = stalled + 1 if history and size > 0.7 * history[-1] else 0
             if stalled >= 3:
-                if scale <= MIN_TRUST_SCALE:
+                if scale <= MIN_TRUST_SCALE and s.stop_when_settled:
                     # cycling at the smallest trust region: the hinges switch within a step
                     # of MIN_TRUST_SCALE * step_joint, so this is as settled as they allow
                     history.append(size)
