@@ -212,7 +212,7 @@ transitions:
   - from: stand_up_inside
     to: duck_under_rail
     motions:                                   # slide the chest right along the bar
-      - {move: pose, duration: 5.0}   # slowly: the body lags a fast sideways move by 20 cm
+      - {move: pose, duration: 5.0}   # two 5 s halves, slow: the body lags a fast sideways move
     done_when: {tracking_error_below: 0.15}
   - from: duck_under_rail
     to: move_right_inside
