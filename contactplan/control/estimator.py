@@ -132,10 +132,12 @@ class PelvisEstimator:
         self.reference_position = q0[:3].copy()
         self._anchor = np.zeros(3)  # reference point in the sole frame (centre-of-pressure mode)
         self._predict_next = False
+        self._rotation = rotation_xyzw(q0[3:7])
 
     def update(self, sensors: SensorData) -> BaseEstimate:
         """One tick: predict with the IMU, pick the reference point, correct with kinematics."""
         rotation = rotation_xyzw(sensors.imu_orientation)
+        self._rotation = rotation
         position, velocity = self.position, self.velocity
         if self._predict_next:
             accel = rotation @ sensors.imu_linear_acceleration
@@ -180,6 +182,17 @@ class PelvisEstimator:
             reference_position=self.reference_position.copy(),
             joints=np.array(sensors.q, dtype=float),
         )
+
+    def sole_positions(self) -> dict[str, np.ndarray]:
+        """World position of each foot's sole frame at the last update: the estimated base,
+        the IMU orientation and the measured joints (where the feet really are)."""
+        out = {}
+        for foot, sole in zip(self.feet, self._sole_ids, strict=True):
+            point = pin.updateFramePlacement(self._model, self._data, sole).translation
+            if not self._base_is_joint:
+                point = self._base_rotation_t @ (point - self._base_offset)
+            out[foot] = self.position + self._rotation @ point
+        return out
 
     def upward_forces(self) -> dict[str, float]:
         """World-z force on each foot [N] at the last update (for logging and tests)."""

@@ -83,6 +83,7 @@ class Executor:
         # Data objects), so the QP's kinematics are never clobbered mid-tick
         self.estimator = PelvisEstimator(RobotModel(robot.urdf_path, robot.spec),
                                          task.controller.estimator, self.dt)
+        self.reference.measure_soles = self.estimator.sole_positions
         self.statics = StaticTorques(RobotModel(robot.urdf_path, robot.spec), self.dt)
         assert robot.spec is not None
         self.servo = Servo(robot, robot.spec.soft_touchdown_kf)
@@ -153,6 +154,8 @@ class Executor:
             t0 = time.perf_counter()
             estimate = self.estimator.update(sensors)
             self.reference.foot_forces = self.estimator.upward_forces()
+            self.reference.pelvis_estimate = estimate.position
+            self.reference.model_drift = self._model_drift(estimate)
             t1 = time.perf_counter()
             if self.fsm.aborted:
                 if held is None:
@@ -161,6 +164,10 @@ class Executor:
             else:
                 self._wait_for_support(now, errors[-1] if errors else 0.0)
                 reference, support_names, compliant = self._reference(now)
+                if self.reference.resync_requested is not None:
+                    self._resync(estimate, self.reference.resync_requested)
+                    self.reference.resync_requested = None
+                    reference, support_names, compliant = self._reference(now)
             if self.inputs is not None:
                 self.inputs.apply(now, reference, self.robot)
             support = self._support(support_names, self.fsm.segment.phase)
@@ -213,6 +220,21 @@ class Executor:
         return ExecutionResult(self.fsm.finished, self.fsm.aborted, self.fsm.entered,
                                self.fsm.events, sensors.time, time.perf_counter() - started,
                                self.timings, errors)
+
+    def _resync(self, estimate: BaseEstimate, phase: int) -> None:
+        """Put the QP model's base on the estimate, its held contacts with it."""
+        turn, move = self._model_drift(estimate)
+        back = turn.T
+        self.reference.move_targets(phase, back, -back @ move)
+        self.qp.q[:3] = estimate.position
+        self.qp.q[3:7] = estimate.orientation
+
+    def _model_drift(self, estimate: BaseEstimate) -> tuple[np.ndarray, np.ndarray]:
+        """(turn, move) with p_model = turn @ p_world + move: from the estimated base to the
+        QP model's, which integrates its own."""
+        q = self.qp.q
+        turn = rotation_from_quat(q[3:7]) @ rotation_from_quat(estimate.orientation).T
+        return turn, q[:3] - turn @ estimate.position
 
     def _touching(self, phase: int) -> frozenset[tuple[str, str, str]]:
         """Contacts the collision avoidance lets touch: those of both ends of the current

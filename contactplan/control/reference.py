@@ -9,12 +9,14 @@ loaded foot on its toe, a release takes a contact away along its normal. The sup
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 import pinocchio as pin
 
+from contactplan.control.anchoring import feet_only, foot_anchor_shift, normal_force_shares
 from contactplan.control.motions import blend, pivot, slerp, swing_path
 from contactplan.control.qp import PointTarget, Reference
 from contactplan.model.robot import RobotModel
@@ -253,6 +255,18 @@ class ReferenceGenerator:
         self._keep: dict[tuple[int, str], tuple[np.ndarray, ...]] = {}
         self.rotation_offsets: dict[str, np.ndarray] = {}
         self._carried: set[tuple[int, str]] = set()
+        # the estimated world positions of the soles (set by the executor); with it, a phase
+        # carried by the feet alone places the body relative to where they are (anchoring.py)
+        self.measure_soles: Callable[[], dict[str, np.ndarray]] | None = None
+        self.anchors: dict[int, np.ndarray] = {}  # phase -> body shift [m, world]
+        self._anchor_start: dict[int, np.ndarray] = {}  # ... at the start of the move into it
+        self.pelvis_estimate: np.ndarray | None = None  # set per tick by the executor
+        # (turn, move): p_model = turn @ p_world + move, from the estimated base to the QP
+        # model's own (set per tick by the executor; None: the two frames coincide)
+        self.model_drift: tuple[np.ndarray, np.ndarray] | None = None
+        self._landed_rotation: dict[tuple[int, str], np.ndarray] = {}
+        self.resync_requested: int | None = None
+        self._swing_drift: dict[tuple[int, str], tuple[np.ndarray, np.ndarray]] = {}
 
     def _keyframe_pose(self, segment: Segment, label: str) -> PlannedPose:
         if label == "a":
@@ -291,8 +305,13 @@ class ReferenceGenerator:
         self._shift(points)
         self.planted = set()
         self.unload = {}
-        ref = Reference(pose.q[7:].copy(), z, pose.q[:3].copy(), np.zeros(3), pose.com.copy(),
-                        np.zeros(3), pose.torso_rotation, points, pose.torques.copy())
+        shift = self.anchors.get(k)
+        if shift is None:
+            pelvis, com = pose.q[:3].copy(), pose.com.copy()
+        else:  # the body where the feet really are (measured as the phase was entered)
+            pelvis, com = pose.q[:3] + shift, pose.com + shift
+        ref = Reference(pose.q[7:].copy(), z, pelvis, np.zeros(3), com, np.zeros(3),
+                        pose.torso_rotation, points, pose.torques.copy())
         return ref, list(pose.contacts), set()
 
     def _target(self, pose: PlannedPose, frame: str, kind: str) -> PointTarget:
@@ -308,6 +327,9 @@ class ReferenceGenerator:
         self.unload = {}
         joints, joint_rate, pelvis, pelvis_rate, com, com_rate, torso, torques = self._body(
             segment, t)
+        shift, shift_rate = self._anchor(segment, t)
+        pelvis, pelvis_rate = pelvis + shift, pelvis_rate + shift_rate
+        com, com_rate = com + shift, com_rate + shift_rate
         names = list(dict.fromkeys(list(a.contacts) + list(b.contacts)))
         motion_of: dict[str, Window] = {}
         for w in segment.windows:
@@ -414,6 +436,45 @@ class ReferenceGenerator:
                         torques)
         return ref, support, compliant
 
+    def _anchor(self, segment: Segment, t: float) -> tuple[np.ndarray, np.ndarray]:
+        """The body's shift from the plan's place and its rate, blended over the transition's
+        body motion.
+
+        Measured once, as the transition starts (from the feet that then carry at least the
+        touch force): a next phase held by the feet alone gets the feet's force-weighted
+        displacement from the plan, any other phase none. Into a feet-only phase the blend
+        starts where the body is (the estimated pelvis's offset from the plan): contacts that
+        held the body off its reference (a chest's friction on a bar) let go during it, and a
+        body pulled towards a reference it could not reach would lurch when they do.
+        """
+        k = segment.phase + 1
+        if k not in self.anchors:
+            pose = self.poses[k]
+            shift = np.zeros(3)
+            start = self.anchors.get(segment.phase, np.zeros(3))
+            if self.measure_soles is not None and feet_only(pose.contacts, self.feet):
+                measured = {foot: position for foot, position in self.measure_soles().items()
+                            if self.foot_forces.get(foot, 0.0) >= self.touch_force}
+                planned = {name: pose.frames[c.frame][0] for name, c in pose.contacts.items()}
+                shift = foot_anchor_shift(normal_force_shares(pose.contacts), planned, measured)
+                if self.pelvis_estimate is not None:
+                    start = self.pelvis_estimate - self.poses[segment.phase].q[:3]
+                self.resync_requested = segment.phase
+            self.anchors[k] = shift
+            self._anchor_start[k] = start
+        return blend(self._anchor_start[k], self.anchors[k], t, segment.body[1])
+
+    def move_targets(self, phase: int, turn: np.ndarray, move: np.ndarray) -> None:
+        """Carry the held contacts' targets along a rigid change of the model's frame
+        (p -> turn @ p + move), as the model's base is moved onto the estimate."""
+        pose = self.poses[phase]
+        for frame, offset in list(self.offsets.items()):
+            if frame not in pose.frames:
+                continue
+            planned = pose.frames[frame][0]
+            self.offsets[frame] = turn @ (planned + offset) + move - planned
+            self.rotation_offsets[frame] = turn @ self.rotation_offsets.get(frame, np.eye(3))
+
     def comply(self, foot_frames: dict[str, tuple[str, np.ndarray]], desired: dict[str, float],
                dt: float) -> None:
         """Foot force admittance: press supporting feet along their normal until they carry
@@ -470,19 +531,26 @@ class ReferenceGenerator:
                 loaded, False
         duration = window.end - window.start
         local = t - window.start
+        key = (segment.phase, frame)
+        planned = pb
+        if key not in self._landed and self.model_drift is not None:
+            # a swing aims at a place in the world; the QP tracks it in its model, whose base
+            # (integrated, closed on the estimate only through the body tasks) drifts from the
+            # estimated one by centimetres: aim where the world place is in the model at
+            # lift-off
+            turn, move = self._swing_drift.setdefault(key, self.model_drift)
+            pb, rb = turn @ pb + move, turn @ rb
         if local >= duration and contact.name in self.feet:
             pb = self._touchdown(segment, frame, contact.name, pb, normal_b,
-                                 (local - duration) / TOUCHDOWN_TIME)
-        key = (segment.phase, frame)
+                                 (local - duration) / TOUCHDOWN_TIME, planned, rb)
         if local < duration and key not in self._landed:
             position, rate = swing_path(pa, pb, normal_a, normal_b, motion.lift, motion.clearance,
                                         local, duration)
             if (contact.name in self.feet and local > 0.5 * duration
                     and self.foot_forces.get(contact.name, 0.0) >= self.touch_force):
                 # touched down early (e.g. heel first): the contact is here, stop the swing
-                self._landed[key] = position
+                self._land(key, frame, position, planned, rb, b.frames[frame][1])
                 self._landed_at[key] = local
-                self.offsets[frame] = position - pb
                 pb = position
             rotation = None
             if planar:
@@ -496,6 +564,7 @@ class ReferenceGenerator:
         if key in self._landed:
             # where it landed, plus what the foot-force admittance has added since
             pb = b.frames[frame][0] + self.offsets.get(frame, np.zeros(3))
+            rb = self._landed_rotation.get(key, rb)
         landed = key in self._landed or contact.name not in self.feet
         if planar and motion.touchdown == "soft":
             # land heel first, then let the compliant ankle lay the sole flat
@@ -506,17 +575,31 @@ class ReferenceGenerator:
             return PointTarget(pb.copy(), rotation=rotation, gains=gains), landed, settle < 1.0
         return PointTarget(pb.copy(), rotation=rb if planar else None, gains=gains), landed, False
 
-    def _touchdown(self, segment: Segment, frame: str, foot: str, planned: np.ndarray,
-                   normal: np.ndarray, progress: float) -> np.ndarray:
-        """Guarded descent: lower the foot along the normal until its sensor feels the ground."""
+    def _touchdown(self, segment: Segment, frame: str, foot: str, aim: np.ndarray,
+                   normal: np.ndarray, progress: float, planned: np.ndarray,
+                   rotation: np.ndarray) -> np.ndarray:
+        """Guarded descent: lower the foot along the normal until its sensor feels the ground.
+
+        `aim`: the landing place in the model's frame; `planned`: the plan's (the offsets
+        are kept relative to it); `rotation`: the landing orientation in the model's frame.
+        """
         key = (segment.phase, frame)
         if key in self._landed:
             return self._landed[key]
-        target = planned - min(max(progress, 0.0), 1.0) * SEARCH_DEPTH * normal
+        target = aim - min(max(progress, 0.0), 1.0) * SEARCH_DEPTH * normal
         if self.foot_forces.get(foot, 0.0) >= self.touch_force or progress >= 1.0:
-            self._landed[key] = target
-            self.offsets[frame] = target - planned
+            self._land(key, frame, target, planned, rotation,
+                       self.poses[segment.phase + 1].frames[frame][1])
         return target
+
+    def _land(self, key: tuple[int, str], frame: str, position: np.ndarray,
+              planned: np.ndarray, rotation: np.ndarray, planned_rotation: np.ndarray) -> None:
+        """Record a landing: the model-frame place and orientation the foot is held at from
+        now on, as offsets from the plan's (later phases' targets move with them)."""
+        self._landed[key] = position
+        self.offsets[frame] = position - planned
+        self._landed_rotation[key] = rotation
+        self.rotation_offsets[frame] = rotation @ planned_rotation.T
 
     def _rotate(self, window: Window, a: PlannedPose, b: PlannedPose, contact: PlannedContact,
                 t: float) -> PointTarget:
