@@ -526,3 +526,25 @@ def test_a_foot_rolling_onto_its_heel(robot: RobotModel, spec: RobotSpec, foot_p
         assert final > 0.03  # the toe rose ~5 cm and the estimate went down with it
     else:
         assert max(errors) < 2e-3
+
+
+def test_sole_positions_are_where_the_oracle_has_the_soles(robot: RobotModel,
+                                                           spec: RobotSpec) -> None:
+    """The estimated soles (estimated base, IMU orientation, measured joints) against the
+    oracle's own forward kinematics, at the end of a motion with the body tilting."""
+    q0 = standing_q0(robot)
+    oracle = Oracle(spec, q0, LEFT_TOE_MOTION)
+    estimator = PelvisEstimator(robot, EstimatorSpec(), DT)
+    estimator.reset(q0)
+    run(estimator, oracle)
+    t = (round(oracle.duration / DT) - 1) * DT
+    pin.framesForwardKinematics(oracle.model, oracle.data, oracle.q(t))
+    soles = estimator.sole_positions()
+    assert set(soles) == set(spec.feet)
+    for foot, feet_spec in spec.feet.items():
+        truth = oracle.data.oMf[oracle.model.getFrameId(feet_spec.sole)].translation
+        np.testing.assert_allclose(soles[foot], truth, atol=1e-3)
+    # the right sole moved during the motion: the test sees a moving foot, not only the start
+    pin.framesForwardKinematics(oracle.model, oracle.data, q0)
+    start = oracle.data.oMf[oracle.model.getFrameId(spec.feet["r_foot"].sole)].translation
+    assert np.linalg.norm(soles["r_foot"] - start) > 0.01

@@ -13,8 +13,15 @@ force-weighted mean of their positions, so the shifted body keeps the planned di
 from __future__ import annotations
 
 from collections.abc import Mapping
+from typing import Any, Protocol
 
 import numpy as np
+
+
+class ForcePoints(Protocol):
+    """A planned contact: its force points as plan.json records them."""
+
+    points: list[dict[str, Any]]
 
 
 def feet_only(contacts: Mapping[str, object], feet: set[str]) -> bool:
@@ -22,13 +29,13 @@ def feet_only(contacts: Mapping[str, object], feet: set[str]) -> bool:
     return bool(contacts) and set(contacts) <= feet
 
 
-def normal_force_shares(contacts: Mapping[str, object]) -> dict[str, float]:
+def normal_force_shares(contacts: Mapping[str, ForcePoints]) -> dict[str, float]:
     """Each contact's share of the pose's total normal force (its points' forces on their
     surface normals); equal shares when the plan's forces are all zero."""
     totals = {}
     for name, contact in contacts.items():
-        points = getattr(contact, "points")
-        totals[name] = sum(max(float(np.dot(p["force"], p["normal"])), 0.0) for p in points)
+        totals[name] = sum(max(float(np.dot(p["force"], p["normal"])), 0.0)
+                           for p in contact.points)
     whole = sum(totals.values())
     if whole <= 0.0:
         return {name: 1.0 / len(totals) for name in totals}
