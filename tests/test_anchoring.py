@@ -158,6 +158,10 @@ def test_move_targets_carries_held_feet_with_the_model_frame(robot: RobotModel) 
                                turn @ planned_rotation, atol=1e-12)
     hold, _, _ = generator.hold(0)  # and the hold's target is there
     np.testing.assert_allclose(hold.points[sole].position, turn @ before + move, atol=1e-12)
+    # a held foot that never had an offset moves with the frame too
+    right = robot.spec.feet["r_foot"].sole
+    np.testing.assert_allclose(hold.points[right].position, turn @ a.frames[right][0] + move,
+                               atol=1e-12)
 
 
 def test_a_swing_aims_at_its_world_place_in_the_model_frame_of_lift_off(

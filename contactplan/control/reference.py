@@ -468,10 +468,10 @@ class ReferenceGenerator:
         """Carry the held contacts' targets along a rigid change of the model's frame
         (p -> turn @ p + move), as the model's base is moved onto the estimate."""
         pose = self.poses[phase]
-        for frame, offset in list(self.offsets.items()):
-            if frame not in pose.frames:
-                continue
+        frames = set(self.offsets) | {c.frame for c in pose.contacts.values()}
+        for frame in frames & set(pose.frames):
             planned = pose.frames[frame][0]
+            offset = self.offsets.get(frame, np.zeros(3))
             self.offsets[frame] = turn @ (planned + offset) + move - planned
             self.rotation_offsets[frame] = turn @ self.rotation_offsets.get(frame, np.eye(3))
 
