@@ -184,3 +184,65 @@ def test_a_swing_aims_at_its_world_place_in_the_model_frame_of_lift_off(
     late, _, _ = generator.transition(segment, 2.0 - 1e-6)
     np.testing.assert_allclose(late.points[sole].position, turn @ target + move, atol=1e-6)
     np.testing.assert_allclose(late.points[sole].rotation, turn @ b.frames[sole][1], atol=1e-5)
+
+
+def _swing_setup(robot: RobotModel) -> tuple[ReferenceGenerator, Segment, str, np.ndarray]:
+    a = _pose(robot, "a", _standing(robot), {"l_foot": 700, "r_foot": 700})
+    b = _pose(robot, "b", _standing(robot), {"l_foot": 700, "r_foot": 700})
+    sole = robot.spec.feet["r_foot"].sole
+    target = b.frames[sole][0] + np.array([0.2, 0.0, 0.0])
+    b.frames[sole] = (target, b.frames[sole][1])
+    generator = _generator(robot, [a, b])
+    swing = SwingMotion(swing="r_foot", duration=2.0, clearance=0.05)
+    segment = Segment("transition", 0, 3.0, [Window(swing, 0.0, 2.0)],
+                      [(0.0, "a"), (3.0, "b")], moving=["r_foot"])
+    return generator, segment, sole, target
+
+
+def test_an_early_touchdown_needs_a_lift_off_first(robot: RobotModel) -> None:
+    loaded = {"l_foot": 1400.0, "r_foot": 300.0}  # above the touch force
+    # a foot that never left its surface (dragged, still loaded) does not 'land' mid-air
+    generator, segment, sole, target = _swing_setup(robot)
+    generator.foot_forces = dict(loaded)
+    for t in np.arange(0.0, 1.6, 0.1):
+        generator.transition(segment, float(t))
+    assert (0, sole) not in generator._landed
+    late, _, _ = generator.transition(segment, 1.999)
+    np.testing.assert_allclose(late.points[sole].position, target, atol=2e-3)  # still aiming
+
+    # lifted off, then loaded again past half the swing: it touched down there
+    generator, segment, sole, target = _swing_setup(robot)
+    generator.foot_forces = {"l_foot": 1400.0, "r_foot": 0.0}
+    for t in np.arange(0.0, 1.0, 0.1):
+        generator.transition(segment, float(t))
+    generator.foot_forces = dict(loaded)
+    touch, _, _ = generator.transition(segment, 1.2)
+    assert (0, sole) in generator._landed
+    after, _, _ = generator.transition(segment, 1.9)
+    np.testing.assert_allclose(after.points[sole].position, touch.points[sole].position,
+                               atol=1e-12)
+    assert np.linalg.norm(after.points[sole].position - target) > 0.01  # short of the target
+
+
+def test_with_sole_estimates_lift_off_is_the_sole_rising(robot: RobotModel) -> None:
+    """A dragged foot whose force dips below the touch force has not lifted off; one whose
+    estimated sole has risen 2 cm has."""
+    generator, segment, sole, target = _swing_setup(robot)
+    height = {"z": 0.0}
+    start = generator.poses[0].frames[sole][0]
+    generator.measure_soles = lambda: {"r_foot": start + [0.0, 0.0, height["z"]],
+                                       "l_foot": np.zeros(3)}
+    for k, t in enumerate(np.arange(0.0, 1.6, 0.1)):
+        generator.foot_forces = {"l_foot": 1400.0, "r_foot": 50.0 if k % 2 else 300.0}
+        generator.transition(segment, float(t))
+    assert (0, sole) not in generator._landed  # dragged: no early touchdown
+
+    generator, segment, sole, target = _swing_setup(robot)
+    generator.measure_soles = lambda: {"r_foot": start + [0.0, 0.0, height["z"]],
+                                       "l_foot": np.zeros(3)}
+    generator.foot_forces = {"l_foot": 1400.0, "r_foot": 300.0}
+    generator.transition(segment, 0.0)  # lift-off: the sole's start height
+    height["z"] = 0.02
+    generator.transition(segment, 0.5)
+    generator.transition(segment, 1.2)
+    assert (0, sole) in generator._landed

@@ -37,6 +37,7 @@ HANDOVER_SHARE = 1.0  # last part of a shift in which a released contact gives u
 DROP_SHARE = 0.3  # part of the final move over which a dropped contact gives up its load
 APPROACH_DISTANCE = 0.05  # m off the surface from which a new contact comes in
 TOUCH_FORCE_SHARE = 0.05  # share of the robot's weight that makes a foot count as landed
+LIFT_OFF_HEIGHT = 0.01  # m a swinging sole must rise before a touch can end its swing early
 VIA = "via:"  # keyframe label of a via pose: "via:<from>><to>@<share of the move>"
 
 
@@ -267,6 +268,8 @@ class ReferenceGenerator:
         self._landed_rotation: dict[tuple[int, str], np.ndarray] = {}
         self.resync_requested: int | None = None
         self._swing_drift: dict[tuple[int, str], tuple[np.ndarray, np.ndarray]] = {}
+        self._lifted: set[tuple[int, str]] = set()  # swings whose foot has left its surface
+        self._lift_start: dict[tuple[int, str], float] = {}  # sole height at lift-off
 
     def _keyframe_pose(self, segment: Segment, label: str) -> PlannedPose:
         if label == "a":
@@ -546,9 +549,14 @@ class ReferenceGenerator:
         if local < duration and key not in self._landed:
             position, rate = swing_path(pa, pb, normal_a, normal_b, motion.lift, motion.clearance,
                                         local, duration)
-            if (contact.name in self.feet and local > 0.5 * duration
-                    and self.foot_forces.get(contact.name, 0.0) >= self.touch_force):
-                # touched down early (e.g. heel first): the contact is here, stop the swing
+            force = self.foot_forces.get(contact.name, 0.0)
+            if self._left_surface(key, contact.name, normal_a, force):
+                self._lifted.add(key)
+            if (contact.name in self.feet and local > 0.5 * duration and key in self._lifted
+                    and force >= self.touch_force):
+                # touched down early (e.g. heel first): the contact is here, stop the swing;
+                # only after a lift-off (a foot still dragged along its surface would
+                # otherwise 'land' at the swing's height above it)
                 self._land(key, frame, position, planned, rb, b.frames[frame][1])
                 self._landed_at[key] = local
                 pb = position
@@ -574,6 +582,19 @@ class ReferenceGenerator:
             rotation = pin.exp3(-motion.toe_up * (1.0 - settle) * lateral) @ rb
             return PointTarget(pb.copy(), rotation=rotation, gains=gains), landed, settle < 1.0
         return PointTarget(pb.copy(), rotation=rb if planar else None, gains=gains), landed, False
+
+    def _left_surface(self, key: tuple[int, str], foot: str, normal: np.ndarray,
+                      force: float) -> bool:
+        """Whether a swinging foot has really left its surface: its estimated sole risen
+        LIFT_OFF_HEIGHT along the surface normal from where the swing started (a loaded
+        foot's force hovers around the touch force while it is dragged), or, without sole
+        estimates, its force below the touch force."""
+        soles = self.measure_soles() if self.measure_soles is not None else {}
+        if foot not in soles:
+            return force < self.touch_force
+        height = float(normal @ soles[foot])
+        start = self._lift_start.setdefault(key, height)
+        return height - start > LIFT_OFF_HEIGHT
 
     def _touchdown(self, segment: Segment, frame: str, foot: str, aim: np.ndarray,
                    normal: np.ndarray, progress: float, planned: np.ndarray,
