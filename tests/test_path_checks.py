@@ -136,3 +136,45 @@ def test_a_support_pose_on_the_edge_of_its_feet_costs_the_penalty() -> None:
     costs = pose_layers(layers, [np.zeros((2, 1))])
     sequence, _ = best_sequence(costs)
     assert [str(n) for n in sequence] == ["a/held", "b/0"]
+
+
+def test_prefetched_clearances_are_the_serial_ones_to_the_bit() -> None:
+    """The pool measures every sample of the moves of a search apart (`prefetch`); folded,
+    they give what `clearance` measures in one process, staged moves (through a support
+    pose) and direct ones alike. Nominal poses stand in for solved ones (the checker only
+    reads ids and configurations)."""
+    from contactplan.plan.candidates import nominal_configurations, phase_candidates
+    from contactplan.plan.evaluate import Context
+    from contactplan.plan.paths import PathChecker
+    from contactplan.plan.planner import _pool
+
+    loaded = load_task(TASK)
+    ctx = Context.from_task(loaded)
+    nominals = nominal_configurations(loaded, ctx.robot)
+    phases = loaded.task.phases
+    layers = [phase_candidates(loaded, ctx.env, k, nominals[k])[:3] for k in (1, 2)]
+    by_id = {f"{phases[d.phase].name}/{d.index}": d for layer in layers for d in layer}
+    rng = np.random.default_rng(3)  # the nominal poses of a phase are one: spread them
+
+    def spread(q: tuple[float, ...]) -> list[float]:
+        out = np.array(q)
+        out[7:] += rng.uniform(-0.4, 0.4, len(out) - 7)
+        return out.tolist()
+
+    records = [[{"id": f"{phases[d.phase].name}/{d.index}", "q": spread(d.q_nominal)}
+                for d in layer] for layer in layers]
+    a0 = records[0][0]["id"]  # one staged start: its "support pose" is another nominal pose
+    supports = {a0: {"feasible": True, "q": records[1][2]["q"]}}
+    moves = [(a, b) for a in records[0] for b in records[1]]
+    serial = PathChecker(ctx, by_id, supports)
+    expected = {(a["id"], b["id"]): serial.clearance(a, b) for a, b in moves}
+    pool = _pool(ctx, 2)
+    try:
+        parallel = PathChecker(ctx, by_id, supports, pool=pool, workers=2)
+        parallel.prefetch(moves[:4])  # two searches' worth: the cached ones are not redone
+        parallel.prefetch(moves)
+    finally:
+        pool.shutdown()
+    assert parallel.clearances == expected
+    assert len(set(expected.values())) > len(moves) // 2  # the moves differ
+    assert min(found for found, _ in expected.values()) < 0.0  # some collide

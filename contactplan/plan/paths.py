@@ -14,19 +14,70 @@ optimum of the penalised graph, found after checking only the edges it had to.
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Callable
+import math
+from collections.abc import Callable, Sequence
+from concurrent.futures import Executor
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
+from contactplan.plan import evaluate as _evaluate
 from contactplan.plan.candidates import CandidateDescriptor
 from contactplan.plan.evaluate import Context, build_problem
 from contactplan.plan.posture import PoseProblem
-from contactplan.plan.via import blend_clearance
+from contactplan.plan.via import BLEND_SAMPLES, blend, blend_clearance
 
 PATH_COLLISION_WEIGHT = 1e6  # per m^2 of clearance missing along a move (cf. w1 = 1e4)
 MAX_SEARCHES = 60  # best-sequence searches at most; the last one's sequence is used
+
+# one configuration to measure: (a, b, q), the clearance of q with a's and b's contacts allowed
+Sample = tuple[CandidateDescriptor, CandidateDescriptor, np.ndarray]
+
+
+def touching_problem(ctx: Context, a: CandidateDescriptor, b: CandidateDescriptor,
+                     problems: dict[CandidateDescriptor, PoseProblem] | None = None
+                     ) -> PoseProblem:
+    """The clearance problem of a move from a to b: the contacts of both ends may touch.
+    `problems` caches each descriptor's problem."""
+    problems = {} if problems is None else problems
+    for d in (a, b):
+        if d not in problems:
+            problems[d] = build_problem(ctx, d, {})
+    pa, pb = problems[a], problems[b]
+    return dataclasses.replace(pb, candidate_id=f"{pa.candidate_id}>{pb.candidate_id}",
+                               contacts=pa.contacts + pb.contacts)
+
+
+def pose_clearance(ctx: Context, problem: PoseProblem, q: np.ndarray) -> float:
+    """Clearance of a pose as `blend_clearance` measures each of its samples: the sphere
+    model's, or the exact distance to an obstacle where that is smaller."""
+    ctx.robot.update(q)
+    return min(ctx.optimizer.worst_penetration(problem)[0],
+               ctx.exact_clearances(problem)[1].distance)
+
+
+def smallest(values: Sequence[float]) -> float:
+    """The smallest of a blend's sample clearances, taken as `blend_clearance` takes it."""
+    worst = float("inf")
+    for value in values:
+        if value < worst:
+            worst = value
+    return worst
+
+
+_WORKER_PROBLEMS: dict[CandidateDescriptor, PoseProblem] = {}  # a worker's problems
+_WORKER_TOUCHING: dict[tuple[CandidateDescriptor, CandidateDescriptor], PoseProblem] = {}
+
+
+def _clearance_in_worker(sample: Sample) -> float:
+    """Process-pool entry: one configuration's clearance, with the worker's models."""
+    ctx = _evaluate._CONTEXT
+    assert ctx is not None, "the pool initializer did not set the models"
+    a, b, q = sample
+    if (a, b) not in _WORKER_TOUCHING:
+        _WORKER_TOUCHING[(a, b)] = touching_problem(ctx, a, b, _WORKER_PROBLEMS)
+    return pose_clearance(ctx, _WORKER_TOUCHING[(a, b)], q)
 
 
 @dataclass
@@ -36,6 +87,8 @@ class PathChecker:
     ctx: Context
     descriptors: dict[str, CandidateDescriptor]
     supports: dict[str, dict[str, Any]]
+    pool: Executor | None = None  # measures the moves of a search in parallel (`prefetch`)
+    workers: int = 1
     checked: dict[tuple[str, str], float] = field(default_factory=dict)
     clearances: dict[tuple[str, str], tuple[float, float]] = field(default_factory=dict)
     searches: int = 0
@@ -54,9 +107,55 @@ class PathChecker:
 
     def _at(self, problem: PoseProblem, q: np.ndarray) -> float:
         """Clearance of a pose as `blend_clearance` measures it along a move."""
-        self.ctx.robot.update(q)
-        return min(self.ctx.optimizer.worst_penetration(problem)[0],
-                   self.ctx.exact_clearances(problem)[1].distance)
+        return pose_clearance(self.ctx, problem, q)
+
+    def prefetch(self, moves: list[tuple[dict[str, Any], dict[str, Any]]]) -> None:
+        """Measure the moves (a, b) not measured yet over the pool, as `clearance` would.
+
+        Every configuration a move's clearance looks at (its two ends, each blend sample) is
+        independent of the others and its clearance a function of the configuration and the
+        contacts alone, so they are measured in parallel and folded in `clearance`'s order:
+        the clearances are `clearance`'s to the bit. Without a pool this does nothing.
+        """
+        if self.pool is None:
+            return
+        samples: list[Sample] = []
+
+        def add(a: str, b: str, qs: list[np.ndarray]) -> list[int]:
+            start = len(samples)
+            samples.extend((self.descriptors[a], self.descriptors[b], q) for q in qs)
+            return list(range(start, len(samples)))
+
+        first: dict[str, list[int]] = {}
+        plan: list[tuple[tuple[str, str], list[int], list[int], bool]] = []
+        for a, b in moves:
+            key = (a["id"], b["id"])
+            if key in self.clearances or any(key == p[0] for p in plan):
+                continue
+            qa, qb = np.asarray(a["q"]), np.asarray(b["q"])
+            ends = add(*key, [qa, qb])
+            support = self.supports.get(a["id"])
+            staged = support is not None and support["feasible"]
+            if staged:
+                qs = np.asarray(support["q"])
+                if a["id"] not in self._first_leg and a["id"] not in first:
+                    first[a["id"]] = add(a["id"], a["id"],
+                                         [blend(qa, qs, s) for s in BLEND_SAMPLES])
+                leg = add(*key, [blend(qs, qb, s) for s in BLEND_SAMPLES])
+            else:
+                leg = add(*key, [blend(qa, qb, s) for s in BLEND_SAMPLES])
+            plan.append((key, ends, leg, staged))
+        if not samples:
+            return
+        chunk = max(1, math.ceil(len(samples) / (4 * max(self.workers, 1))))
+        values = list(self.pool.map(_clearance_in_worker, samples, chunksize=chunk))
+        for a_id, rows in first.items():
+            self._first_leg[a_id] = smallest([values[i] for i in rows])
+        for key, ends, leg, staged in plan:
+            found = smallest([values[i] for i in leg])
+            if staged:
+                found = min(self._first_leg[key[0]], found)
+            self.clearances[key] = (found, min(values[ends[0]], values[ends[1]]))
 
     def clearance(self, a: dict[str, Any], b: dict[str, Any]) -> tuple[float, float]:
         """Smallest sphere-model clearance along a -> (support of a) -> b, and the smaller
@@ -113,6 +212,9 @@ def lazy_best_sequence(search: Callable[[dict[tuple[int, int, int], float]],
                if (k, i, j) not in penalties]
         if not new:
             return result, searches
+        prefetch = getattr(checker, "prefetch", None)  # measure the new moves in parallel
+        if prefetch is not None:
+            prefetch([(layers[k][i], layers[k + 1][j]) for k, i, j in new])
         for k, i, j in new:
             penalties[(k, i, j)] = checker.penalty(layers[k][i], layers[k + 1][j])
     return result, MAX_SEARCHES

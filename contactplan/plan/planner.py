@@ -194,7 +194,7 @@ def _plan(loaded: LoadedTask, ctx: Context, descriptors: list[CandidateDescripto
         raise InfeasiblePlanError(reports, document, unsupported)
     try:
         by_id = {f"{loaded.task.phases[d.phase].name}/{d.index}": d for d in descriptors}
-        checker = PathChecker(ctx, by_id, supports)
+        checker = PathChecker(ctx, by_id, supports, pool=pool, workers=workers)
         sequence, total, sweeps = best_pose_sequence(loaded, by_phase, checker)
     except InfeasibleSequenceError:
         document["planning_time"] = time.perf_counter() - started
