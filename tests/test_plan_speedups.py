@@ -194,3 +194,21 @@ def test_stacked_qp_rows_solve_like_one_constraint_per_row(
     assert stacked.iterations == per_row.iterations
     np.testing.assert_allclose(stacked.q, per_row.q, rtol=0.0, atol=1e-12)
     np.testing.assert_allclose(stacked.forces, per_row.forces, rtol=0.0, atol=1e-9)
+
+
+@pytest.mark.parametrize("environment", ["mixed", "ranger"])
+def test_distances_without_gradients_are_body_distances_to_the_bit(environment: str) -> None:
+    """`body_distance_matrix` (the exact-collision bounds) drops the gradients only: every
+    distance, inside and outside each shape and on an axis, bitwise that of `body_distances`."""
+    env = mixed_environment() if environment == "mixed" else \
+        Environment.from_spec(load_task(SEATED).environment)
+    rng = np.random.default_rng(5)
+    points = rng.uniform([-1.0, -1.2, -0.1], [1.2, 1.0, 1.6], size=(400, 3))
+    for k, body in enumerate(env.bodies.values()):  # inside, at the centre, on the axis
+        points[3 * k] = body.position
+        points[3 * k + 1] = body.position + 0.01 * rng.normal(size=3)
+        points[3 * k + 2] = body.position + body.rotation[:, 2] * 0.02
+    d, _ = env.body_distances(points)
+    fast = env.body_distance_matrix(points)
+    assert fast.shape == d.shape and fast.dtype == d.dtype
+    assert np.array_equal(fast.view(np.uint64), d.view(np.uint64))  # signs of zeros too

@@ -223,13 +223,30 @@ class Body:
         return d[:, 0], g[:, 0, :] @ self.rotation.T
 
 
-def _box_sdf(local: FloatArray, half: FloatArray) -> tuple[FloatArray, FloatArray]:
-    """Point-box signed distance in box frames: local (N, B, 3), half (B, 3) -> (N, B), grad."""
+def _box_sdf_parts(local: FloatArray, half: FloatArray
+                   ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+    """`_box_sdf`'s distance and the intermediates its gradient needs: q, outside, |outside|,
+    distance."""
     q = np.abs(local) - half
     outside = np.maximum(q, 0.0)
     out_norm = np.linalg.norm(outside, axis=-1)
     q_max = q.max(axis=-1)
-    dist = out_norm + np.minimum(q_max, 0.0)
+    return q, outside, out_norm, out_norm + np.minimum(q_max, 0.0)
+
+
+def _cylinder_sdf_distance(local: FloatArray, radius: FloatArray, half_length: FloatArray
+                           ) -> FloatArray:
+    """`_cylinder_sdf`'s distance alone (the same operations)."""
+    rho = np.linalg.norm(local[..., :2], axis=-1)
+    a = rho - radius
+    b = np.abs(local[..., 2]) - half_length
+    out_norm = np.hypot(np.maximum(a, 0.0), np.maximum(b, 0.0))
+    return out_norm + np.minimum(np.maximum(a, b), 0.0)
+
+
+def _box_sdf(local: FloatArray, half: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """Point-box signed distance in box frames: local (N, B, 3), half (B, 3) -> (N, B), grad."""
+    q, outside, out_norm, dist = _box_sdf_parts(local, half)
     sign = np.where(local >= 0.0, 1.0, -1.0)
     with np.errstate(invalid="ignore", divide="ignore"):
         grad_out = sign * outside / out_norm[..., None]
@@ -633,6 +650,26 @@ class Environment:
         if not dists:
             return np.zeros((len(p), 0)), np.zeros((len(p), 0, 3))
         return np.concatenate(dists, axis=1), np.concatenate(grads, axis=1)
+
+    def body_distance_matrix(self, points: ArrayLike) -> FloatArray:
+        """`body_distances` without the gradients: the same distances to the last bit (the
+        same operations), for callers that only rank pairs (`ExactCollision`'s bounds)."""
+        p = np.atleast_2d(np.asarray(points, dtype=float))
+        dists: list[FloatArray] = []
+        for shape, batch in self._batches.items():
+            local = np.einsum("bji,nbj->nbi", batch.rotation, p[:, None, :] - batch.position)
+            if shape == "box":
+                d = _box_sdf_parts(local, batch.params[0])[3]
+            elif shape == "cylinder":
+                d = _cylinder_sdf_distance(local, batch.params[0], batch.params[1])
+            else:
+                d = np.linalg.norm(local, axis=-1) - batch.params[0]
+            dists.append(d)
+        if self.ground_height is not None:
+            dists.append((p[:, 2] - self.ground_height)[:, None])
+        if not dists:
+            return np.zeros((len(p), 0))
+        return np.concatenate(dists, axis=1)
 
     def exclusion_mask(
         self,

@@ -10,7 +10,7 @@ pinocchio ships with). It checks plans; it is not a cost (its gradient is not sm
 
 from __future__ import annotations
 
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass
 
 import coal
@@ -78,22 +78,27 @@ class ExactCollision:
         self.columns = list(env.distance_names)  # `Environment.body_distances` columns
         self._request = coal.DistanceRequest()
         self._request.enable_signed_distance = True
+        self._skips: dict[tuple[tuple[str, str, str], ...], Callable[[int, str], bool]] = {}
 
-    def _candidates(self, reach: float) -> list[tuple[float, int, str]]:
+    def _candidates(self, reach: float) -> Iterator[tuple[float, int, str]]:
         """(lower bound, primitive, body) of the pairs whose lower bound is within `reach`,
         nearest first. The bound is the exact distance from the centre of the primitive's
-        bounding sphere to the body, minus that sphere's radius."""
+        bounding sphere to the body, minus that sphere's radius. Lazy: `clearances` stops at
+        the first pair that cannot be nearer than what it has found."""
         pin.updateGeometryPlacements(self.robot.model, self.robot.data, self.geometry,
                                      self.geometry_data)
         self._placements = self.geometry_data.oMg
         centers = np.array([self._placements[i].act(self.shape_center[i])
                             for i in range(len(self.shapes))])
-        distances, _ = self.env.body_distances(centers)
+        distances = self.env.body_distance_matrix(centers)  # body_distances' distances
         bound = distances - self.shape_radius[:, None]
         rows, cols = np.nonzero(bound < reach)
         order = np.argsort(bound[rows, cols], kind="stable")
-        return [(float(bound[rows[k], cols[k]]), int(rows[k]), self.columns[cols[k]])
-                for k in order]
+        rows, cols = rows[order], cols[order]
+        columns = self.columns
+        for value, i, j in zip(bound[rows, cols].tolist(), rows.tolist(), cols.tolist(),
+                               strict=True):
+            yield value, i, columns[j]
 
     def _distance(self, i: int, name: str) -> float:
         placement = self._placements[i]
@@ -143,9 +148,13 @@ class ExactCollision:
         floor by design, the ankle beside it). Point contacts leave nothing out: the link
         around a chest or a hip touches its body at the contact point, at distance ~0, and
         anything deeper is a real penetration (a torso sinking into a bar)."""
+        key = tuple(contacts)
+        cached = self._skips.get(key)
+        if cached is not None:  # a function of the contacts alone: asked at every check
+            return cached
         model = self.robot.model
         allowed: dict[str, set[int]] = {}
-        for frame, kind, body in contacts:
+        for frame, kind, body in key:
             if kind != "planar":
                 continue
             joint = self.robot.parent_joint(frame)
@@ -156,4 +165,5 @@ class ExactCollision:
         def skip(index: int, body: str) -> bool:
             return self.joints[index] in allowed.get(body, ())
 
+        self._skips[key] = skip
         return skip
