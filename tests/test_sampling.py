@@ -88,3 +88,18 @@ def test_rectangle_matches_unit_samples_and_skip() -> None:
 def test_rejects_bad_input(kwargs: dict) -> None:
     with pytest.raises(ValueError):
         sample_rectangle(**kwargs)
+
+
+@pytest.mark.parametrize("dim", [1, 2, 3, 7])
+def test_unscrambled_sequence_is_scipys_to_the_bit(dim: int) -> None:
+    """The unscrambled sequence is computed without scipy (its import is slow): the same
+    doubles as `scipy.stats.qmc.Halton`, fast-forwarded or not."""
+    for skip in (0, 1, 13, 400):
+        for n in (0, 1, 40, 3000):
+            engine = qmc.Halton(dim, scramble=False)
+            if skip:
+                engine.fast_forward(skip)
+            expected = engine.random(n)
+            ours = halton(n, dim=dim, skip=skip)
+            assert ours.shape == expected.shape and ours.dtype == expected.dtype
+            assert np.array_equal(ours.view(np.uint64), expected.view(np.uint64))

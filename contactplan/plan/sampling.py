@@ -5,8 +5,11 @@ added later ("as needed") without clustering: the first ``n`` points of the sequ
 spread, and points ``n..n+k`` fill the gaps they left. ``skip`` exposes exactly that: asking
 for ``halton(k, skip=n)`` continues a previous ``halton(n)`` instead of starting over.
 
-The sequence itself comes from :class:`scipy.stats.qmc.Halton`; this module only fixes the
-conventions (seeding, fast-forward, mapping onto a rectangle) the planner relies on.
+The scrambled sequence comes from :class:`scipy.stats.qmc.Halton`; the unscrambled one is
+computed here, with the arithmetic of scipy's (the same doubles, checked against it in
+tests/test_sampling.py): importing `scipy.stats` costs half a second of every `contactplan`
+command that plans. This module also fixes the conventions (seeding, fast-forward, mapping
+onto a rectangle) the planner relies on.
 """
 
 from __future__ import annotations
@@ -15,7 +18,6 @@ from collections.abc import Sequence
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.stats import qmc
 
 __all__ = ["halton", "sample_rectangle"]
 
@@ -35,10 +37,41 @@ def halton(
         raise ValueError(f"dim must be >= 1, got {dim}")
     if skip < 0:
         raise ValueError(f"skip must be >= 0, got {skip}")
+    if not scramble:
+        index = np.arange(skip, skip + n, dtype=np.int64)
+        return np.column_stack([radical_inverse(index, base) for base in _primes(dim)]) \
+            if n else np.zeros((0, dim))
+    from scipy.stats import qmc  # only a scrambled sequence needs it (see the module doc)
+
     engine = qmc.Halton(dim, scramble=scramble, rng=np.random.default_rng(seed))
     if skip:
         engine.fast_forward(skip)
     return engine.random(n)
+
+
+def radical_inverse(index: NDArray[np.int64], base: int) -> NDArray[np.float64]:
+    """The van der Corput sequence at `index`: the base-`base` digits of each index mirrored
+    behind the radix point, summed lowest digit first with the factor divided by the base at
+    each step (scipy's order of operations, so the same doubles)."""
+    value = np.zeros(len(index))
+    quotient = index.copy()
+    factor = 1.0 / base
+    while np.any(quotient > 0):
+        value += (quotient % base) * factor
+        quotient //= base
+        factor /= base
+    return value
+
+
+def _primes(count: int) -> list[int]:
+    """The first `count` primes (the Halton bases)."""
+    primes: list[int] = []
+    candidate = 2
+    while len(primes) < count:
+        if all(candidate % p for p in primes if p * p <= candidate):
+            primes.append(candidate)
+        candidate += 1
+    return primes
 
 
 def sample_rectangle(
