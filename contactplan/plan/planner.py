@@ -12,7 +12,7 @@ import os
 import time
 from collections import Counter
 from collections.abc import Callable
-from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures import Future, ProcessPoolExecutor
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -91,7 +91,12 @@ def _pool(ctx: Context, workers: int) -> ProcessPoolExecutor:
 
 def _solve_all(loaded: LoadedTask, descriptors: list[CandidateDescriptor], workers: int,
                progress: Progress | None, ctx: Context | None = None,
-               pool: ProcessPoolExecutor | None = None) -> list[dict[str, Any]]:
+               pool: ProcessPoolExecutor | None = None,
+               then: Callable[[CandidateDescriptor, dict[str, Any]], None] | None = None
+               ) -> list[dict[str, Any]]:
+    """Every candidate's record, in candidate order. With a pool, `then(descriptor, record)`
+    is called as each record arrives (in order), e.g. to queue more work behind the
+    candidates."""
     total = len(descriptors)
     results: list[dict[str, Any]] = []
     ctx = ctx or Context.from_task(loaded)
@@ -106,8 +111,12 @@ def _solve_all(loaded: LoadedTask, descriptors: list[CandidateDescriptor], worke
     own = pool is None
     pool = pool or _pool(ctx, workers)
     try:
-        for i, record in enumerate(pool.map(evaluate_in_worker, descriptors, chunksize=1)):
+        futures = [pool.submit(evaluate_in_worker, d) for d in descriptors]
+        for i, (d, future) in enumerate(zip(descriptors, futures, strict=True)):
+            record = future.result()
             results.append(record)
+            if then is not None:
+                then(d, record)
             if progress:
                 progress(i + 1, total)
     finally:
@@ -147,15 +156,19 @@ def plan_task(loaded: LoadedTask, workers: int | None = None,
     try:
         return _plan(loaded, ctx, descriptors, workers, progress, pool, started)
     finally:
-        if pool is not None:
-            pool.shutdown()
+        if pool is not None:  # support poses queued for a plan that failed are not solved
+            pool.shutdown(cancel_futures=True)
 
 
 def _plan(loaded: LoadedTask, ctx: Context, descriptors: list[CandidateDescriptor],
           workers: int, progress: Progress | None, pool: ProcessPoolExecutor | None,
           started: float) -> tuple[dict[str, Any], list[PhaseReport]]:
     """`plan_task` with its models, candidates and process pool (None: serial)."""
-    records = _solve_all(loaded, descriptors, workers, progress, ctx, pool)
+    # with a pool, each feasible candidate's support pose is queued as soon as the candidate
+    # is solved: the workers go on to them without waiting for the last candidates
+    pending: dict[str, Future[dict[str, Any]]] = {}
+    then = None if pool is None else _support_queue(loaded, pool, pending)
+    records = _solve_all(loaded, descriptors, workers, progress, ctx, pool, then)
     by_phase: list[list[dict[str, Any]]] = [[] for _ in loaded.task.phases]
     for d, record in zip(descriptors, records, strict=True):
         by_phase[d.phase].append(record)
@@ -187,7 +200,7 @@ def _plan(loaded: LoadedTask, ctx: Context, descriptors: list[CandidateDescripto
     if any(r.feasible == 0 for r in reports):
         document["planning_time"] = time.perf_counter() - started
         raise InfeasiblePlanError(reports, document)
-    supports = candidate_support_poses(loaded, descriptors, by_phase, ctx, workers, pool)
+    supports = candidate_support_poses(loaded, descriptors, by_phase, ctx, workers, pool, pending)
     unsupported = _unsupported_phases(loaded, by_phase, supports)
     if unsupported:
         document["planning_time"] = time.perf_counter() - started
@@ -210,15 +223,36 @@ def _plan(loaded: LoadedTask, ctx: Context, descriptors: list[CandidateDescripto
     return document, reports
 
 
+def _support_queue(loaded: LoadedTask, pool: ProcessPoolExecutor,
+                   pending: dict[str, Future[dict[str, Any]]]
+                   ) -> Callable[[CandidateDescriptor, dict[str, Any]], None]:
+    """A `_solve_all` callback that queues in `pool` the support pose of each candidate that
+    `candidate_support_poses` will ask for (feasible, its phase's transition lifting
+    contacts), into `pending` by candidate id."""
+    transitions = {t.from_: t for t in loaded.task.transitions}
+    phases = loaded.task.phases
+
+    def queue(d: CandidateDescriptor, record: dict[str, Any]) -> None:
+        transition = transitions.get(phases[d.phase].name) if d.phase < len(phases) - 1 \
+            else None
+        moving = moving_points(transition) if transition else []
+        if moving and record["feasible"]:
+            pending[record["id"]] = pool.submit(support_in_worker, (d, record["q"], moving))
+
+    return queue
+
+
 def candidate_support_poses(loaded: LoadedTask, descriptors: list[CandidateDescriptor],
                             by_phase: list[list[dict[str, Any]]], ctx: Context,
-                            workers: int = 1, pool: ProcessPoolExecutor | None = None
+                            workers: int = 1, pool: ProcessPoolExecutor | None = None,
+                            pending: dict[str, Future[dict[str, Any]]] | None = None
                             ) -> dict[str, dict[str, Any]]:
     """The support pose of every feasible candidate whose phase's transition lifts contacts.
 
     A pose the robot cannot leave is no use in the sequence: a candidate whose support pose
     is infeasible gets `support_feasible: false` and stays out of the pose graph. They are
-    independent, so they are solved over the same kind of process pool as the candidates.
+    independent, so they are solved over the same kind of process pool as the candidates;
+    `pending` holds those already queued there (by candidate id).
     """
     transitions = {t.from_: t for t in loaded.task.transitions}
     by_id = {f"{loaded.task.phases[d.phase].name}/{d.index}": d for d in descriptors}
@@ -228,7 +262,10 @@ def candidate_support_poses(loaded: LoadedTask, descriptors: list[CandidateDescr
         moving = moving_points(transition) if transition else []
         if moving:
             jobs += [(r, (by_id[r["id"]], r["q"], moving)) for r in records if r["feasible"]]
-    if workers <= 1 or len(jobs) <= 1:
+    pending = pending or {}
+    if all(record["id"] in pending for record, _ in jobs):
+        solved = [pending[record["id"]].result() for record, _ in jobs]
+    elif workers <= 1 or len(jobs) <= 1:
         solved = [support_pose(ctx, *job) for _, job in jobs]
     else:
         own = pool is None
