@@ -27,6 +27,8 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.optimize import linprog
 
+from contactplan.plan import highs_lp
+
 __all__ = [
     "ContactBoxes",
     "FeasibilityResult",
@@ -307,16 +309,10 @@ def min_torque_ratio(
     c = np.zeros(m + 1)
     c[-1] = 1.0
     bounds = problem.normal_bounds + [(0.0, None)]
-    res = linprog(
-        c,
-        A_ub=a_ub if a_ub.size else None,
-        b_ub=b_ub if a_ub.size else None,
-        A_eq=a_eq,
-        b_eq=problem.b_eq,
-        bounds=bounds,
-        method="highs",
-        options=_HIGHS_OPTIONS,
-    )
+    # linprog(c, A_ub, b_ub, A_eq, b_eq, bounds, method="highs", options=_HIGHS_OPTIONS),
+    # without its per-call overhead (highs_lp.py)
+    res = highs_lp.solve(c, a_ub, b_ub, a_eq, problem.b_eq, bounds,
+                         presolve=_HIGHS_OPTIONS["presolve"])
     if res.status == 2:
         diag = feasible(G, g_base, contacts)
         return _solution(diag.forces, G, g_base, a_tau, g_j, eff, "infeasible", str(res.message))
@@ -368,16 +364,8 @@ def _min_l1(
     c[0:m:3] = 1.0
     c[m + 1 :] = 1.0
     bounds = problem.normal_bounds + [(0.0, t_cap)] + [(0.0, None)] * (2 * n)
-    res = linprog(
-        c,
-        A_ub=a_ub2,
-        b_ub=b_ub2,
-        A_eq=a_eq2,
-        b_eq=problem.b_eq,
-        bounds=bounds,
-        method="highs",
-        options=_HIGHS_OPTIONS,
-    )
+    res = highs_lp.solve(c, a_ub2, b_ub2, a_eq2, problem.b_eq, bounds,
+                         presolve=_HIGHS_OPTIONS["presolve"])
     return res.x[:m] if res.status == 0 and res.x is not None else None
 
 
