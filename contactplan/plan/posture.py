@@ -587,12 +587,25 @@ class PostureOptimizer:
         state, step = self._far_bounds(excluded, positions)
         # `not (far enough)` rather than `close`: a nan position is queried, never skipped
         ask = np.flatnonzero(~(state.far - step > margin + BOUND_SLACK))
+        resting, mask = self._resting(problem)
+        if len(ask) and len(resting):  # both in one query (`_nearest_both`)
+            both = self._nearest_both(positions, ask, excluded[ask], resting, mask)
+            na = len(ask)
+            state.far[ask] = both.distance[:na]  # what `_query` records
+            state.points[ask] = positions[ask]
+            near = np.flatnonzero(both.distance[:na] < margin)
+            deficit, grad, rows = both.distance[near] - margin, both.gradient(near), ask[near]
+            sunk = np.flatnonzero(both.distance[na:] < RESTING_MARGIN)
+            if len(sunk):
+                deficit = np.concatenate([deficit, both.distance[na + sunk] - RESTING_MARGIN])
+                grad = np.vstack([grad, both.gradient(na + sunk)])
+                rows = np.concatenate([rows, resting[sunk]])
+            return deficit, grad, rows
         deficit, grad, rows = np.zeros(0), np.zeros((0, 3)), ask[:0]
         if len(ask):
             found = self._query(state, excluded, positions, ask)
             near = np.flatnonzero(found.distance < margin)
             deficit, grad, rows = found.distance[near] - margin, found.gradient(near), ask[near]
-        resting, mask = self._resting(problem)
         if len(resting):
             radius = self.spheres.radius
             on = self.env.nearest(positions[resting], radius[resting], mask)
@@ -602,6 +615,18 @@ class PostureOptimizer:
                 grad = np.vstack([grad, on.gradient(sunk)])
                 rows = np.concatenate([rows, resting[sunk]])
         return deficit, grad, rows
+
+    def _nearest_both(self, positions: np.ndarray, first: np.ndarray, first_mask: np.ndarray,
+                      second: np.ndarray, second_mask: np.ndarray) -> NearestBodies:
+        """One `Environment.nearest` query of the spheres `first` (exclusion rows
+        `first_mask`) followed by `second`: per sphere the same distance, nearest body and
+        gradient as two queries (every (sphere, body) pair gets the same elementwise
+        arithmetic whatever else is asked, and a pair the query's bounds skip is never a
+        sphere's nearest), for one call's overhead instead of two (it runs every iteration)."""
+        assert self.spheres is not None
+        rows = np.concatenate([first, second])
+        return self.env.nearest(positions[rows], self.spheres.radius[rows],
+                                np.vstack([first_mask, second_mask]))
 
     def _far_bounds(self, excluded: np.ndarray, positions: np.ndarray
                     ) -> tuple[_FarBounds, np.ndarray]:
@@ -705,19 +730,25 @@ class PostureOptimizer:
         state, step = self._far_bounds(excluded, positions)
         upper = np.where(state.far == -np.inf, np.inf, state.far + step)  # -inf: not queried
         ask = np.flatnonzero(~(state.far - step > upper.min() + BOUND_SLACK))
-        found = self._query(state, excluded, positions, ask)
-        distance = found.distance
+        resting, mask = self._resting(problem)
+        na = len(ask)
+        if len(resting):  # both in one query (`_nearest_both`)
+            found = self._nearest_both(positions, ask, excluded[ask], resting, mask)
+            state.far[ask] = found.distance[:na]  # what `_query` records
+            state.points[ask] = positions[ask]
+        else:
+            found = self._query(state, excluded, positions, ask)
+        distance = found.distance[:na]
         i = int(np.argmin(distance))
         name = self.env.distance_names[int(found.columns(np.array([i]))[0])] \
             if np.isfinite(distance[i]) else None
         best, where = float(distance[i]), f"{self.spheres.link[int(ask[i])]}/{name}"
-        resting, mask = self._resting(problem)
         if len(resting):  # sinking into a body a link may rest on counts too
-            on = self.env.nearest(positions[resting], self.spheres.radius[resting], mask)
-            j = int(np.argmin(on.distance))
-            if on.distance[j] < best:
-                body = self.env.distance_names[int(on.columns(np.array([j]))[0])]
-                best, where = float(on.distance[j]), f"{self.spheres.link[int(resting[j])]}/{body}"
+            on = found.distance[na:]
+            j = int(np.argmin(on))
+            if on[j] < best:
+                body = self.env.distance_names[int(found.columns(np.array([na + j]))[0])]
+                best, where = float(on[j]), f"{self.spheres.link[int(resting[j])]}/{body}"
         return best, where
 
     def _nominal_rotation(self, problem: PoseProblem, frame: str) -> np.ndarray:
