@@ -594,13 +594,12 @@ class PostureOptimizer:
             state.far[ask] = both.distance[:na]  # what `_query` records
             state.points[ask] = positions[ask]
             near = np.flatnonzero(both.distance[:na] < margin)
-            deficit, grad, rows = both.distance[near] - margin, both.gradient(near), ask[near]
             sunk = np.flatnonzero(both.distance[na:] < RESTING_MARGIN)
-            if len(sunk):
-                deficit = np.concatenate([deficit, both.distance[na + sunk] - RESTING_MARGIN])
-                grad = np.vstack([grad, both.gradient(na + sunk)])
-                rows = np.concatenate([rows, resting[sunk]])
-            return deficit, grad, rows
+            deficit = np.concatenate([both.distance[near] - margin,
+                                      both.distance[na + sunk] - RESTING_MARGIN])
+            # one gradient call for both: each row's gradient is computed by itself
+            grad = both.gradient(np.concatenate([near, na + sunk]))
+            return deficit, grad, np.concatenate([ask[near], resting[sunk]])
         deficit, grad, rows = np.zeros(0), np.zeros((0, 3)), ask[:0]
         if len(ask):
             found = self._query(state, excluded, positions, ask)
