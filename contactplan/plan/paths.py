@@ -94,6 +94,7 @@ class PathChecker:
     searches: int = 0
     _problems: dict[str, PoseProblem] = field(default_factory=dict)
     _first_leg: dict[str, float] = field(default_factory=dict)
+    _ends: dict[tuple[Any, ...], float] = field(default_factory=dict)  # `_end`, by `_end_key`
 
     def _problem(self, record_id: str) -> PoseProblem:
         if record_id not in self._problems:
@@ -108,6 +109,20 @@ class PathChecker:
     def _at(self, problem: PoseProblem, q: np.ndarray) -> float:
         """Clearance of a pose as `blend_clearance` measures it along a move."""
         return pose_clearance(self.ctx, problem, q)
+
+    @staticmethod
+    def _end_key(problem: PoseProblem, record_id: str) -> tuple[Any, ...]:
+        """What the clearance of a move's end depends on: the pose, and the contacts allowed
+        as (frame, kind, body) (`pose_clearance` asks nothing else of the problem), the same
+        for every move between the same two phases."""
+        return (record_id, *((c.frame, c.kind, c.surface.body) for c in problem.contacts))
+
+    def _end(self, problem: PoseProblem, record: dict[str, Any]) -> float:
+        """`_at` of a move's end, kept: each pose ends many moves."""
+        key = self._end_key(problem, record["id"])
+        if key not in self._ends:
+            self._ends[key] = self._at(problem, np.asarray(record["q"]))
+        return self._ends[key]
 
     def prefetch(self, moves: list[tuple[dict[str, Any], dict[str, Any]]]) -> None:
         """Measure the moves (a, b) not measured yet over the pool, as `clearance` would.
@@ -127,13 +142,18 @@ class PathChecker:
             return list(range(start, len(samples)))
 
         first: dict[str, list[int]] = {}
-        plan: list[tuple[tuple[str, str], list[int], list[int], bool]] = []
+        end_rows: dict[tuple[Any, ...], int] = {}
+        plan: list[tuple[tuple[str, str], list[tuple[Any, ...]], list[int], bool]] = []
         for a, b in moves:
             key = (a["id"], b["id"])
             if key in self.clearances or any(key == p[0] for p in plan):
                 continue
             qa, qb = np.asarray(a["q"]), np.asarray(b["q"])
-            ends = add(*key, [qa, qb])
+            touching = self._touching(*key)
+            ends = [self._end_key(touching, a["id"]), self._end_key(touching, b["id"])]
+            for end, q in zip(ends, (qa, qb), strict=True):
+                if end not in self._ends and end not in end_rows:
+                    end_rows[end] = add(*key, [q])[0]
             support = self.supports.get(a["id"])
             staged = support is not None and support["feasible"]
             if staged:
@@ -151,11 +171,13 @@ class PathChecker:
         values = list(self.pool.map(_clearance_in_worker, samples, chunksize=chunk))
         for a_id, rows in first.items():
             self._first_leg[a_id] = smallest([values[i] for i in rows])
+        for end, row in end_rows.items():
+            self._ends[end] = values[row]
         for key, ends, leg, staged in plan:
             found = smallest([values[i] for i in leg])
             if staged:
                 found = min(self._first_leg[key[0]], found)
-            self.clearances[key] = (found, min(values[ends[0]], values[ends[1]]))
+            self.clearances[key] = (found, min(self._ends[ends[0]], self._ends[ends[1]]))
 
     def clearance(self, a: dict[str, Any], b: dict[str, Any]) -> tuple[float, float]:
         """Smallest sphere-model clearance along a -> (support of a) -> b, and the smaller
@@ -166,7 +188,7 @@ class PathChecker:
             return self.clearances[key]
         problem = self._touching(a["id"], b["id"])
         qa, qb = np.asarray(a["q"]), np.asarray(b["q"])
-        ends = min(self._at(problem, qa), self._at(problem, qb))
+        ends = min(self._end(problem, a), self._end(problem, b))
         support = self.supports.get(a["id"])
         if support is not None and support["feasible"]:
             qs = np.asarray(support["q"])
