@@ -16,6 +16,7 @@ from scipy.spatial.transform import Rotation
 
 from contactplan.control.hardware import Hardware
 from contactplan.emulator import Camera, Emulator, SensorNoise, render_configuration
+from contactplan.emulator.render import render_configurations
 from contactplan.spec.environment import BodySpec, EnvironmentSpec, GroundSpec
 from contactplan.spec.robot import FootSpec, RobotSpec, ServoGroupSpec
 
@@ -491,6 +492,10 @@ def test_offscreen_rendering_shows_the_robot(tmp_path: Path) -> None:
     far[0] += 20.0  # the robot leaves the picture
     empty = render_configuration(urdf, FLAT, far, camera, 80, 60)
     assert np.abs(live.astype(int) - empty.astype(int)).sum(axis=2).astype(bool).mean() > 0.05
+    # several snapshots in one client (the robot loaded once): the same pictures, in order
+    batch = render_configurations(urdf, FLAT, [far, q, far], [camera] * 3, 80, 60)
+    for image, alone in zip(batch, [empty, offline, empty], strict=True):
+        np.testing.assert_array_equal(image, alone)
 
 
 # -- Atlas standing -------------------------------------------------------------------------------

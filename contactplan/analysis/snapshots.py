@@ -7,7 +7,7 @@ from typing import Any
 
 import numpy as np
 
-from contactplan.emulator.render import Camera, render_configuration
+from contactplan.emulator.render import Camera, render_configurations
 from contactplan.spec.environment import EnvironmentSpec
 from contactplan.spec.task import ViewSpec
 
@@ -51,14 +51,14 @@ def render_plan(
 ) -> list[Path]:
     """One PNG per phase of the chosen sequence, and `poses.png` with all of them."""
     by_id = {c["id"]: c for phase in plan["phases"] for c in phase["candidates"]}
-    paths, images = [], []
-    for k, node in enumerate(plan["sequence"]):
-        q = np.asarray(by_id[node]["q"])
-        image = render_configuration(urdf, environment, q, camera_for(q, view), width, height)
+    configurations = [np.asarray(by_id[node]["q"]) for node in plan["sequence"]]
+    images = render_configurations(urdf, environment, configurations,
+                                   [camera_for(q, view) for q in configurations], width, height)
+    paths = []
+    for k, (node, image) in enumerate(zip(plan["sequence"], images, strict=True)):
         path = out_dir / f"pose_{k}_{node.split('/')[0]}.png"
         save_png(image, path)
         paths.append(path)
-        images.append(image)
     if images:
         sheet = out_dir / "poses.png"
         save_png(contact_sheet(images), sheet)

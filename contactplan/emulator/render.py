@@ -68,3 +68,29 @@ def render_configuration(
         return render(cid, width, height, camera)
     finally:
         p.disconnect(physicsClientId=cid)
+
+
+def render_configurations(
+    urdf: str | Path,
+    environment: EnvironmentSpec | None,
+    configurations: list[np.ndarray],
+    cameras: list[Camera],
+    width: int = 640,
+    height: int = 480,
+) -> list[np.ndarray]:
+    """`render_configuration` of each configuration with its camera, in one client: the scene
+    is built and the robot loaded once (loading the URDF's meshes is most of a snapshot's
+    time), then the robot is placed at each configuration in turn (`place` resets the base
+    and every joint), so the images are the same."""
+    cid = p.connect(p.DIRECT)
+    try:
+        if environment is not None:
+            build_environment(cid, environment)
+        robot = RobotBody.load(cid, urdf)
+        images = []
+        for q, camera in zip(configurations, cameras, strict=True):
+            robot.place(np.asarray(q, dtype=float))
+            images.append(render(cid, width, height, camera))
+        return images
+    finally:
+        p.disconnect(physicsClientId=cid)
