@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 import pinocchio as pin
@@ -266,6 +267,9 @@ class _Rows:
         self.ineq_b: list[np.ndarray] = []
         self.ineq_tail: list[placo.Expression] = []  # after ineq_a, in order
         self.soft: list[Soft] = []
+        # with hard equalities: the equality and soft rows in call order, from which
+        # `softened` makes the rows the same calls give with soft equalities
+        self.log: list[tuple[Any, ...]] = []
 
     def equality(self, a: np.ndarray, b: np.ndarray) -> None:
         """``a dq + b = 0`` (``a`` covers the dq columns only)."""
@@ -275,6 +279,7 @@ class _Rows:
             assert not self.eq_tail, "array rows after expression rows would change the order"
             self.eq_a.append(_2d(a))
             self.eq_b.append(_1d(b))
+            self.log.append(("eq", a, b))
 
     def equality_row(self, a: np.ndarray, b: float) -> None:
         """`equality` of one row (``a`` of shape (nv,), ``b`` a number)."""
@@ -284,12 +289,14 @@ class _Rows:
             assert not self.eq_tail, "array rows after expression rows would change the order"
             self.eq_a.append(a[None, :])
             self.eq_b.append(np.array([b]))
+            self.log.append(("row", a, b))
 
     def equality_expression(self, expression: placo.Expression) -> None:
         if self.soft_equalities:
             self.soft.append((expression, HARD_WEIGHT))
         else:
             self.eq_tail.append(expression)
+            self.log.append(("expression", expression))
 
     def inequality(self, a: np.ndarray, b: np.ndarray) -> None:
         """``a x + b <= 0``."""
@@ -304,10 +311,32 @@ class _Rows:
     def add_soft(self, a: np.ndarray, b: np.ndarray, weight: float) -> None:
         if weight > 0:
             self.soft.append((a, b, weight))
+            if not self.soft_equalities:
+                self.log.append(("soft", self.soft[-1]))
 
     def add_soft_expression(self, expression: placo.Expression, weight: float) -> None:
         if weight > 0:
             self.soft.append((expression, weight))
+            if not self.soft_equalities:
+                self.log.append(("soft", self.soft[-1]))
+
+    def softened(self) -> _Rows:
+        """The rows these calls give with soft equalities (for the retry of a QP whose hard
+        equalities have no solution): the same inequalities, and the soft rows in call order
+        with each equality as a soft row of weight HARD_WEIGHT, as `equality*` build them."""
+        assert not self.soft_equalities
+        rows = _Rows(self.blocks, True, self.ready)
+        rows.ineq_a, rows.ineq_b, rows.ineq_tail = self.ineq_a, self.ineq_b, self.ineq_tail
+        for entry in self.log:
+            if entry[0] == "soft":
+                rows.soft.append(entry[1])
+            elif entry[0] == "eq":
+                rows.equality(entry[1], entry[2])
+            elif entry[0] == "row":
+                rows.equality_row(entry[1], entry[2])
+            else:
+                rows.equality_expression(entry[1])
+        return rows
 
     def problem(self, n: int) -> tuple[placo.Problem, placo.Variable]:
         qp = placo.Problem()
@@ -367,6 +396,7 @@ class PostureOptimizer:
         self.weight = robot.mass * GRAVITY
         self._scale = 1.0
         self._setup: _Setup | None = None
+        self._rows: tuple[_Rows, int, int] | None = None  # the last hard QP's rows (`_soft_retry`)
         self._around_cache: dict[str, np.ndarray] = {}
         self._mask_cache: dict[tuple[tuple[str, str, str], ...], np.ndarray] = {}
         self._far: dict[int, _FarBounds] = {}  # per exclusion mask (they are cached, read-only)
@@ -524,10 +554,23 @@ class PostureOptimizer:
         self._costs(problem, q, blocks, rows.add_soft, rows.add_soft_expression)
         rows.add_soft_expression(setup.damping, s.damping)
         rows.add_soft_expression(setup.force_regularization, 1e-10)
+        self._rows = (rows, blocks.n, m) if not soft_equalities else None
         qp, x = rows.problem(blocks.n)
         qp.solve()
         value = np.asarray(x.value)
         return value[: robot.nv], value[robot.nv:].reshape(m, 3)
+
+    def _soft_retry(self) -> tuple[np.ndarray, np.ndarray]:
+        """`_qp(problem, q, soft_equalities=True)` after `_qp(problem, q, False)` raised: the
+        same rows (the kinematics, costs and collision query of that call, which depend on q
+        alone), with the equalities soft, without computing them again."""
+        assert self._rows is not None, "no QP with hard equalities to retry"
+        rows, n, m = self._rows
+        qp, x = rows.softened().problem(n)
+        qp.solve()
+        value = np.asarray(x.value)
+        nv = self.robot.nv
+        return value[:nv], value[nv:].reshape(m, 3)
 
     def _costs(self, problem: PoseProblem, q: np.ndarray, blocks: _Blocks, soft,
                soft_expression) -> None:
@@ -783,7 +826,7 @@ class PostureOptimizer:
             except RuntimeError:
                 failures += 1
                 try:
-                    dq, forces = self._qp(problem, q, soft_equalities=True)
+                    dq, forces = self._soft_retry()
                 except RuntimeError:
                     break  # no step exists from here: the verdict on this pose says why
             q = self.robot.integrate(q, dq)
