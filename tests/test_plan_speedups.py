@@ -212,3 +212,36 @@ def test_distances_without_gradients_are_body_distances_to_the_bit(environment: 
     fast = env.body_distance_matrix(points)
     assert fast.shape == d.shape and fast.dtype == d.dtype
     assert np.array_equal(fast.view(np.uint64), d.view(np.uint64))  # signs of zeros too
+
+
+def test_a_failed_qp_is_retried_with_the_same_rows_made_soft() -> None:
+    """`_soft_retry` (the rows of the QP that failed, equalities soft) is the QP that building
+    every row again with soft equalities gives, to the bit: checked at every retry of a
+    car-egress candidate whose hard equalities fail several times."""
+    loaded = load_task(ROOT / "tasks" / "car_egress.yaml")
+    ctx = Context.from_task(loaded)
+    nominals = nominal_configurations(loaded, ctx.robot)
+    optimizer = ctx.optimizer
+    problem = build_problem(ctx, phase_candidates(loaded, ctx.env, 1, nominals[1])[2], {})
+    asked: list[np.ndarray] = []
+    qp, retry = optimizer._qp, optimizer._soft_retry
+
+    def record(problem_, q, soft_equalities):
+        asked.append(q.copy())
+        return qp(problem_, q, soft_equalities)
+
+    checked = []
+
+    def compare():
+        dq, forces = retry()
+        again_dq, again_forces = qp(problem, asked[-1], True)
+        checked.append(np.array_equal(dq, again_dq) and np.array_equal(forces, again_forces))
+        return dq, forces
+
+    optimizer._qp, optimizer._soft_retry = record, compare
+    try:
+        result = optimizer.solve(problem)
+    finally:
+        del optimizer._qp, optimizer._soft_retry
+    assert result.qp_failures >= 3 and len(checked) == result.qp_failures
+    assert all(checked)
