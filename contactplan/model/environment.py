@@ -39,7 +39,6 @@ Signed distances
 
 from __future__ import annotations
 
-import threading
 from collections.abc import Collection, Iterable, Sequence
 from dataclasses import dataclass, field
 from functools import cached_property
@@ -413,7 +412,7 @@ class NearestBodies:
     distance: FloatArray
     """(N,) smallest signed distance to any considered body, minus the sphere radius [m]."""
     pairs: FloatArray
-    """(M, N) distance of each (body, sphere) pair that could be the nearest (else inf)."""
+    """(M, N) distance of each (body, sphere) pair not excluded (else inf)."""
     local: FloatArray
     """(bodies, N, 3) body-frame coordinates, valid for each sphere's nearest body."""
 
@@ -471,20 +470,10 @@ class NearestBodies:
 
 
 BOUND_SLACK = 1e-6
-"""[m] added to the upper bound a pair's lower bound is compared with in `Environment.nearest`:
-rounding in the moved bounds is ~1e-15 m per query, so a pair that could be the nearest is never
-skipped; a pair within a micrometre of it is merely computed for nothing."""
-
-
-@dataclass(eq=False)
-class _PairBounds:
-    """Lower and upper bounds on the distance of every (point, body) pair, from the last
-    exact value of each pair moved by how far its point has moved since: a signed distance
-    is 1-Lipschitz, so d(p', b) lies within d(p, b) -+ |p' - p|, whatever the points are."""
-
-    points: FloatArray  # (N, 3) where the bounds hold
-    lower: FloatArray  # (bodies, N)
-    upper: FloatArray  # (bodies, N)
+"""[m] added to an upper bound a lower bound is compared with when distance bounds skip work
+(the optimizer's `_FarBounds`): rounding in the moved bounds is ~1e-15 m per query, so what
+could be the nearest is never skipped; what is within a micrometre of it is merely computed for
+nothing."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -522,11 +511,10 @@ class Environment:
         # gathered per pair by one fancy index
         self._frames = np.concatenate(
             [self._all_bodies.position, self._all_bodies.rotation.reshape(-1, 9)], axis=1)
-        self._bounds: dict[tuple[int, int], _PairBounds] = {}  # by thread and point count
         self._column_kind = np.array(  # per distance column: its shape batch (ground: last)
             [k for k, b in enumerate(self._batches.values()) for _ in b.names]
             + [len(self._batches)] * (self.ground_height is not None), dtype=np.intp)
-        self._skip_cache: dict[int, tuple[NDArray[np.bool_], FloatArray, NDArray[np.bool_]]] = {}
+        self._skip_cache: dict[int, tuple[NDArray[np.bool_], NDArray[np.intp]]] = {}
         self._batch_edges = np.cumsum([0] + [len(b.names) for b in batches])  # column ranges
         self.distance_names: list[str] = [n for b in self._batches.values() for n in b.names]
         """Column order of `body_distances` (bodies by shape, then `ground`)."""
@@ -707,7 +695,7 @@ class Environment:
         """Distance of each sphere to its nearest body; gradients on request (`gradient`).
 
         `excluded` is an (N, M) mask from `exclusion_mask`. Distances are computed for the
-        (sphere, body) pairs that may be the nearest (`_nearest_bodies`), with the arithmetic
+        (sphere, body) pairs it keeps (`_nearest_bodies`), with the arithmetic
         of `body_distances`, so both give the same nearest distances to the last bit. The
         body-frame coordinates kept for `gradient` are valid for each sphere's nearest body.
         """
@@ -734,68 +722,37 @@ class Environment:
         # themselves (`column`) are found only if asked for
         return NearestBodies(self, d.min(axis=0) - r, d, local)
 
-    def _skipped(self, excluded: NDArray[np.bool_], n: int
-                 ) -> tuple[FloatArray, NDArray[np.bool_]]:
-        """(bodies, N) inf where `excluded` skips a pair (else 0), and the pairs kept.
+    def _kept_pairs(self, excluded: NDArray[np.bool_], n: int) -> NDArray[np.intp]:
+        """The (body, point) pairs `excluded` keeps, as flat indices into a (bodies, N) array
+        (body-major).
 
         Kept for a read-only mask (the optimizer's, asked about every iteration): nothing can
         change it behind the cache's back.
         """
         cached = self._skip_cache.get(id(excluded))
         if cached is not None and cached[0] is excluded:
-            return cached[1], cached[2]
-        skipped = np.ascontiguousarray(excluded[:, :len(self._all_bodies.names)].T)
-        infinite = np.where(skipped, np.inf, 0.0)
-        kept = ~skipped
+            return cached[1]
+        pairs = (~excluded[:, :len(self._all_bodies.names)].T).reshape(-1).nonzero()[0]
         if not excluded.flags.writeable:
             if len(self._skip_cache) >= 256:
                 self._skip_cache.clear()
-            self._skip_cache[id(excluded)] = (excluded, infinite, kept)
-        return infinite, kept
+            self._skip_cache[id(excluded)] = (excluded, pairs)
+        return pairs
 
     def _nearest_bodies(self, p: FloatArray, excluded: NDArray[np.bool_] | None, d: FloatArray,
                         local: FloatArray) -> None:
-        """Fill `d` (M, N) with the exact distance of every (body, point) pair that could be
-        a point's nearest, `local` (bodies, N, 3) with their body-frame coordinates; the rest
-        of `d` stays inf.
+        """Fill `d` (M, N) with the exact distance of every (body, point) pair `excluded`
+        keeps, `local` (bodies, N, 3) with their body-frame coordinates; excluded pairs stay
+        inf.
 
-        The pairs skipped are those whose lower bound (`_PairBounds`) exceeds an upper bound
-        of another body of the same point (or its exact ground distance): they are farther
-        than that body, so never the nearest nor tied with it. Computed pairs get the same
-        products and sums, in the same order, as `_to_local` and `_box_distance` (etc.) on all
-        pairs, so the nearest body and its distance are the same to the last bit.
+        Computed pairs get the same products and sums, in the same order, as `_to_local` and
+        `_box_distance` (etc.) on all pairs, so the nearest body and its distance are the same
+        to the last bit. (Bounds that skipped the pairs farther than another body of the same
+        point saved nothing once the optimizer queried only the spheres near its margin, a
+        few dozen points a call: every pair is computed.)
         """
         n, bodies = len(p), len(self._all_bodies.names)
-        key = (threading.get_ident(), n)  # a thread's queries never move another's bounds
-        state = self._bounds.get(key)
-        if state is None:
-            state = _PairBounds(p.copy(), np.full((bodies, n), -np.inf),
-                                np.full((bodies, n), np.inf))
-            if len(self._bounds) >= 64:  # threads come and go (bounds only save work)
-                self._bounds.clear()
-            self._bounds[key] = state
-        else:
-            moved = p - state.points
-            step = np.sqrt(np.einsum("ij,ij->i", moved, moved))
-            if not np.isfinite(step.sum()):
-                state.lower.fill(-np.inf)
-                state.upper.fill(np.inf)
-            else:
-                state.lower -= step
-                state.upper += step
-            state.points[...] = p
-        if excluded is None:
-            limit = state.upper.min(axis=0)
-        else:
-            infinite, kept = self._skipped(excluded, n)
-            limit = (state.upper + infinite).min(axis=0)
-        if self.ground_height is not None:
-            limit = np.fmin(limit, d[bodies])  # a nan point (nan ground) keeps every pair
-        limit += BOUND_SLACK
-        need = state.lower <= limit
-        if excluded is not None:
-            need &= kept
-        pairs = need.reshape(-1).nonzero()[0]  # body-major: each shape's pairs are one slice
+        pairs = np.arange(bodies * n) if excluded is None else self._kept_pairs(excluded, n)
         if not len(pairs):
             return
         cols = pairs // n
@@ -822,9 +779,7 @@ class Environment:
                     x, y, z = part[:, 0], part[:, 1], part[:, 2]
                     dist[lo:hi] = np.sqrt((x * x + y * y) + z * z) - batch.params[0][b]
             start = stop
-        d.reshape(-1)[pairs] = dist  # the body rows of `d` come first, as in `need`
-        state.lower.reshape(-1)[pairs] = dist
-        state.upper.reshape(-1)[pairs] = dist
+        d.reshape(-1)[pairs] = dist  # the body rows of `d` come first, as the pairs
         local.reshape(-1, 3)[pairs] = xyz
 
     def query(
