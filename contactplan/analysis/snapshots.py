@@ -13,13 +13,11 @@ from contactplan.spec.task import ViewSpec
 
 
 def save_png(image: np.ndarray, path: Path) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    # what `pyplot.imsave` calls (the same file), without importing pyplot (0.13 s)
+    from matplotlib import image as mpl_image
 
     path.parent.mkdir(parents=True, exist_ok=True)
-    plt.imsave(path, image)
+    mpl_image.imsave(path, image)
 
 
 def camera_for(q: np.ndarray, view: ViewSpec | None = None) -> Camera:
