@@ -20,12 +20,14 @@ from __future__ import annotations
 import operator
 from collections.abc import Callable, Hashable, Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-import networkx as nx
 import numpy as np
 from numpy.typing import NDArray
 from scipy.spatial.distance import cdist
+
+if TYPE_CHECKING:  # the planner never builds a graph: networkx is imported for inspection only
+    import networkx as nx
 
 __all__ = [
     "InfeasibleSequenceError",
@@ -159,6 +161,8 @@ def build_pose_graph(
     gives the same costs without the graph.
     """
     matrices = _checked_matrices(layers, connectivity)
+    import networkx as nx
+
     graph = nx.DiGraph(n_layers=len(layers))  # remembers layers that end up empty
     for k, layer in enumerate(layers):
         graph.add_nodes_from(
