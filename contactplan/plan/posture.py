@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 import pinocchio as pin
@@ -266,6 +267,9 @@ class _Rows:
         self.ineq_b: list[np.ndarray] = []
         self.ineq_tail: list[placo.Expression] = []  # after ineq_a, in order
         self.soft: list[Soft] = []
+        # with hard equalities: the equality and soft rows in call order, from which
+        # `softened` makes the rows the same calls give with soft equalities
+        self.log: list[tuple[Any, ...]] = []
 
     def equality(self, a: np.ndarray, b: np.ndarray) -> None:
         """``a dq + b = 0`` (``a`` covers the dq columns only)."""
@@ -275,6 +279,7 @@ class _Rows:
             assert not self.eq_tail, "array rows after expression rows would change the order"
             self.eq_a.append(_2d(a))
             self.eq_b.append(_1d(b))
+            self.log.append(("eq", a, b))
 
     def equality_row(self, a: np.ndarray, b: float) -> None:
         """`equality` of one row (``a`` of shape (nv,), ``b`` a number)."""
@@ -284,12 +289,14 @@ class _Rows:
             assert not self.eq_tail, "array rows after expression rows would change the order"
             self.eq_a.append(a[None, :])
             self.eq_b.append(np.array([b]))
+            self.log.append(("row", a, b))
 
     def equality_expression(self, expression: placo.Expression) -> None:
         if self.soft_equalities:
             self.soft.append((expression, HARD_WEIGHT))
         else:
             self.eq_tail.append(expression)
+            self.log.append(("expression", expression))
 
     def inequality(self, a: np.ndarray, b: np.ndarray) -> None:
         """``a x + b <= 0``."""
@@ -304,10 +311,32 @@ class _Rows:
     def add_soft(self, a: np.ndarray, b: np.ndarray, weight: float) -> None:
         if weight > 0:
             self.soft.append((a, b, weight))
+            if not self.soft_equalities:
+                self.log.append(("soft", self.soft[-1]))
 
     def add_soft_expression(self, expression: placo.Expression, weight: float) -> None:
         if weight > 0:
             self.soft.append((expression, weight))
+            if not self.soft_equalities:
+                self.log.append(("soft", self.soft[-1]))
+
+    def softened(self) -> _Rows:
+        """The rows these calls give with soft equalities (for the retry of a QP whose hard
+        equalities have no solution): the same inequalities, and the soft rows in call order
+        with each equality as a soft row of weight HARD_WEIGHT, as `equality*` build them."""
+        assert not self.soft_equalities
+        rows = _Rows(self.blocks, True, self.ready)
+        rows.ineq_a, rows.ineq_b, rows.ineq_tail = self.ineq_a, self.ineq_b, self.ineq_tail
+        for entry in self.log:
+            if entry[0] == "soft":
+                rows.soft.append(entry[1])
+            elif entry[0] == "eq":
+                rows.equality(entry[1], entry[2])
+            elif entry[0] == "row":
+                rows.equality_row(entry[1], entry[2])
+            else:
+                rows.equality_expression(entry[1])
+        return rows
 
     def problem(self, n: int) -> tuple[placo.Problem, placo.Variable]:
         qp = placo.Problem()
@@ -367,6 +396,7 @@ class PostureOptimizer:
         self.weight = robot.mass * GRAVITY
         self._scale = 1.0
         self._setup: _Setup | None = None
+        self._rows: tuple[_Rows, int, int] | None = None  # the last hard QP's rows (`_soft_retry`)
         self._around_cache: dict[str, np.ndarray] = {}
         self._mask_cache: dict[tuple[tuple[str, str, str], ...], np.ndarray] = {}
         self._far: dict[int, _FarBounds] = {}  # per exclusion mask (they are cached, read-only)
@@ -524,10 +554,23 @@ class PostureOptimizer:
         self._costs(problem, q, blocks, rows.add_soft, rows.add_soft_expression)
         rows.add_soft_expression(setup.damping, s.damping)
         rows.add_soft_expression(setup.force_regularization, 1e-10)
+        self._rows = (rows, blocks.n, m) if not soft_equalities else None
         qp, x = rows.problem(blocks.n)
         qp.solve()
         value = np.asarray(x.value)
         return value[: robot.nv], value[robot.nv:].reshape(m, 3)
+
+    def _soft_retry(self) -> tuple[np.ndarray, np.ndarray]:
+        """`_qp(problem, q, soft_equalities=True)` after `_qp(problem, q, False)` raised: the
+        same rows (the kinematics, costs and collision query of that call, which depend on q
+        alone), with the equalities soft, without computing them again."""
+        assert self._rows is not None, "no QP with hard equalities to retry"
+        rows, n, m = self._rows
+        qp, x = rows.softened().problem(n)
+        qp.solve()
+        value = np.asarray(x.value)
+        nv = self.robot.nv
+        return value[:nv], value[nv:].reshape(m, 3)
 
     def _costs(self, problem: PoseProblem, q: np.ndarray, blocks: _Blocks, soft,
                soft_expression) -> None:
@@ -587,12 +630,24 @@ class PostureOptimizer:
         state, step = self._far_bounds(excluded, positions)
         # `not (far enough)` rather than `close`: a nan position is queried, never skipped
         ask = np.flatnonzero(~(state.far - step > margin + BOUND_SLACK))
+        resting, mask = self._resting(problem)
+        if len(ask) and len(resting):  # both in one query (`_nearest_both`)
+            both = self._nearest_both(positions, ask, excluded[ask], resting, mask)
+            na = len(ask)
+            state.far[ask] = both.distance[:na]  # what `_query` records
+            state.points[ask] = positions[ask]
+            near = np.flatnonzero(both.distance[:na] < margin)
+            sunk = np.flatnonzero(both.distance[na:] < RESTING_MARGIN)
+            deficit = np.concatenate([both.distance[near] - margin,
+                                      both.distance[na + sunk] - RESTING_MARGIN])
+            # one gradient call for both: each row's gradient is computed by itself
+            grad = both.gradient(np.concatenate([near, na + sunk]))
+            return deficit, grad, np.concatenate([ask[near], resting[sunk]])
         deficit, grad, rows = np.zeros(0), np.zeros((0, 3)), ask[:0]
         if len(ask):
             found = self._query(state, excluded, positions, ask)
             near = np.flatnonzero(found.distance < margin)
             deficit, grad, rows = found.distance[near] - margin, found.gradient(near), ask[near]
-        resting, mask = self._resting(problem)
         if len(resting):
             radius = self.spheres.radius
             on = self.env.nearest(positions[resting], radius[resting], mask)
@@ -602,6 +657,18 @@ class PostureOptimizer:
                 grad = np.vstack([grad, on.gradient(sunk)])
                 rows = np.concatenate([rows, resting[sunk]])
         return deficit, grad, rows
+
+    def _nearest_both(self, positions: np.ndarray, first: np.ndarray, first_mask: np.ndarray,
+                      second: np.ndarray, second_mask: np.ndarray) -> NearestBodies:
+        """One `Environment.nearest` query of the spheres `first` (exclusion rows
+        `first_mask`) followed by `second`: per sphere the same distance, nearest body and
+        gradient as two queries (every (sphere, body) pair gets the same elementwise
+        arithmetic whatever else is asked, and a pair the query's bounds skip is never a
+        sphere's nearest), for one call's overhead instead of two (it runs every iteration)."""
+        assert self.spheres is not None
+        rows = np.concatenate([first, second])
+        return self.env.nearest(positions[rows], self.spheres.radius[rows],
+                                np.vstack([first_mask, second_mask]))
 
     def _far_bounds(self, excluded: np.ndarray, positions: np.ndarray
                     ) -> tuple[_FarBounds, np.ndarray]:
@@ -705,19 +772,25 @@ class PostureOptimizer:
         state, step = self._far_bounds(excluded, positions)
         upper = np.where(state.far == -np.inf, np.inf, state.far + step)  # -inf: not queried
         ask = np.flatnonzero(~(state.far - step > upper.min() + BOUND_SLACK))
-        found = self._query(state, excluded, positions, ask)
-        distance = found.distance
+        resting, mask = self._resting(problem)
+        na = len(ask)
+        if len(resting):  # both in one query (`_nearest_both`)
+            found = self._nearest_both(positions, ask, excluded[ask], resting, mask)
+            state.far[ask] = found.distance[:na]  # what `_query` records
+            state.points[ask] = positions[ask]
+        else:
+            found = self._query(state, excluded, positions, ask)
+        distance = found.distance[:na]
         i = int(np.argmin(distance))
         name = self.env.distance_names[int(found.columns(np.array([i]))[0])] \
             if np.isfinite(distance[i]) else None
         best, where = float(distance[i]), f"{self.spheres.link[int(ask[i])]}/{name}"
-        resting, mask = self._resting(problem)
         if len(resting):  # sinking into a body a link may rest on counts too
-            on = self.env.nearest(positions[resting], self.spheres.radius[resting], mask)
-            j = int(np.argmin(on.distance))
-            if on.distance[j] < best:
-                body = self.env.distance_names[int(on.columns(np.array([j]))[0])]
-                best, where = float(on.distance[j]), f"{self.spheres.link[int(resting[j])]}/{body}"
+            on = found.distance[na:]
+            j = int(np.argmin(on))
+            if on[j] < best:
+                body = self.env.distance_names[int(found.columns(np.array([na + j]))[0])]
+                best, where = float(on[j]), f"{self.spheres.link[int(resting[j])]}/{body}"
         return best, where
 
     def _nominal_rotation(self, problem: PoseProblem, frame: str) -> np.ndarray:
@@ -753,7 +826,7 @@ class PostureOptimizer:
             except RuntimeError:
                 failures += 1
                 try:
-                    dq, forces = self._qp(problem, q, soft_equalities=True)
+                    dq, forces = self._soft_retry()
                 except RuntimeError:
                     break  # no step exists from here: the verdict on this pose says why
             q = self.robot.integrate(q, dq)
