@@ -164,28 +164,6 @@ def test_move_targets_carries_held_feet_with_the_model_frame(robot: RobotModel) 
                                atol=1e-12)
 
 
-def test_a_swing_aims_at_its_world_place_in_the_model_frame_of_lift_off(
-        robot: RobotModel) -> None:
-    a = _pose(robot, "a", _standing(robot), {"l_foot": 700, "r_foot": 700})
-    b = _pose(robot, "b", _standing(robot), {"l_foot": 700, "r_foot": 700})
-    sole = robot.spec.feet["r_foot"].sole
-    target = b.frames[sole][0] + np.array([0.2, 0.0, 0.0])
-    b.frames[sole] = (target, b.frames[sole][1])
-    generator = _generator(robot, [a, b])
-    generator.foot_forces = {"l_foot": 1400.0, "r_foot": 0.0}
-    swing = SwingMotion(swing="r_foot", duration=2.0)
-    segment = Segment("transition", 0, 3.0, [Window(swing, 0.0, 2.0)],
-                      [(0.0, "a"), (3.0, "b")], moving=["r_foot"])
-    turn = pin.rpy.rpyToMatrix(np.array([0.0, 0.0, 0.05]))
-    move = np.array([0.0, 0.09, 0.0])
-    generator.model_drift = (turn, move)
-    generator.transition(segment, 0.0)  # lift-off: the aim is fixed here
-    generator.model_drift = (np.eye(3), np.zeros(3))  # later drift does not move it
-    late, _, _ = generator.transition(segment, 2.0 - 1e-6)
-    np.testing.assert_allclose(late.points[sole].position, turn @ target + move, atol=1e-6)
-    np.testing.assert_allclose(late.points[sole].rotation, turn @ b.frames[sole][1], atol=1e-5)
-
-
 def _swing_setup(robot: RobotModel) -> tuple[ReferenceGenerator, Segment, str, np.ndarray]:
     a = _pose(robot, "a", _standing(robot), {"l_foot": 700, "r_foot": 700})
     b = _pose(robot, "b", _standing(robot), {"l_foot": 700, "r_foot": 700})
@@ -197,6 +175,21 @@ def _swing_setup(robot: RobotModel) -> tuple[ReferenceGenerator, Segment, str, n
     segment = Segment("transition", 0, 3.0, [Window(swing, 0.0, 2.0)],
                       [(0.0, "a"), (3.0, "b")], moving=["r_foot"])
     return generator, segment, sole, target
+
+
+def test_a_swing_aims_at_its_world_place_in_the_model_frame_of_lift_off(
+        robot: RobotModel) -> None:
+    generator, segment, sole, target = _swing_setup(robot)
+    generator.foot_forces = {"l_foot": 1400.0, "r_foot": 0.0}
+    turn = pin.rpy.rpyToMatrix(np.array([0.0, 0.0, 0.05]))
+    move = np.array([0.0, 0.09, 0.0])
+    generator.model_drift = (turn, move)
+    generator.transition(segment, 0.0)  # lift-off: the aim is fixed here
+    generator.model_drift = (np.eye(3), np.zeros(3))  # later drift does not move it
+    late, _, _ = generator.transition(segment, 2.0 - 1e-6)
+    np.testing.assert_allclose(late.points[sole].position, turn @ target + move, atol=1e-6)
+    np.testing.assert_allclose(late.points[sole].rotation,
+                               turn @ generator.poses[1].frames[sole][1], atol=1e-5)
 
 
 def test_an_early_touchdown_needs_a_lift_off_first(robot: RobotModel) -> None:
