@@ -183,9 +183,9 @@ def test_a_swing_aims_at_its_world_place_in_the_model_frame_of_lift_off(
     generator.foot_forces = {"l_foot": 1400.0, "r_foot": 0.0}
     turn = pin.rpy.rpyToMatrix(np.array([0.0, 0.0, 0.05]))
     move = np.array([0.0, 0.09, 0.0])
-    generator.model_drift = (turn, move)
+    generator.model_drift = lambda: (turn, move)
     generator.transition(segment, 0.0)  # lift-off: the aim is fixed here
-    generator.model_drift = (np.eye(3), np.zeros(3))  # later drift does not move it
+    generator.model_drift = lambda: (np.eye(3), np.zeros(3))  # later drift: no effect
     late, _, _ = generator.transition(segment, 2.0 - 1e-6)
     np.testing.assert_allclose(late.points[sole].position, turn @ target + move, atol=1e-6)
     np.testing.assert_allclose(late.points[sole].rotation,

@@ -84,6 +84,9 @@ class Executor:
         self.estimator = PelvisEstimator(RobotModel(robot.urdf_path, robot.spec),
                                          task.controller.estimator, self.dt)
         self.reference.measure_soles = self.estimator.sole_positions
+        # read only at a swing's lift-off: computed then, not every tick
+        self.reference.model_drift = lambda: self._model_drift(self._estimate)
+        self._estimate: BaseEstimate | None = None
         self.statics = StaticTorques(RobotModel(robot.urdf_path, robot.spec), self.dt)
         assert robot.spec is not None
         self.servo = Servo(robot, robot.spec.soft_touchdown_kf)
@@ -155,7 +158,7 @@ class Executor:
             estimate = self.estimator.update(sensors)
             self.reference.foot_forces = self.estimator.upward_forces()
             self.reference.pelvis_estimate = estimate.position
-            self.reference.model_drift = self._model_drift(estimate)
+            self._estimate = estimate
             t1 = time.perf_counter()
             if self.fsm.aborted:
                 if held is None:
@@ -229,9 +232,10 @@ class Executor:
         self.qp.q[:3] = estimate.position
         self.qp.q[3:7] = estimate.orientation
 
-    def _model_drift(self, estimate: BaseEstimate) -> tuple[np.ndarray, np.ndarray]:
+    def _model_drift(self, estimate: BaseEstimate | None) -> tuple[np.ndarray, np.ndarray]:
         """(turn, move) with p_model = turn @ p_world + move: from the estimated base to the
         QP model's, which integrates its own."""
+        assert estimate is not None, "the drift is asked for after the first estimate"
         q = self.qp.q
         turn = rotation_from_quat(q[3:7]) @ rotation_from_quat(estimate.orientation).T
         return turn, q[:3] - turn @ estimate.position

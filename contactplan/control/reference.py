@@ -262,9 +262,9 @@ class ReferenceGenerator:
         self.anchors: dict[int, np.ndarray] = {}  # phase -> body shift [m, world]
         self._anchor_start: dict[int, np.ndarray] = {}  # ... at the start of the move into it
         self.pelvis_estimate: np.ndarray | None = None  # set per tick by the executor
-        # (turn, move): p_model = turn @ p_world + move, from the estimated base to the QP
-        # model's own (set per tick by the executor; None: the two frames coincide)
-        self.model_drift: tuple[np.ndarray, np.ndarray] | None = None
+        # () -> (turn, move): p_model = turn @ p_world + move, from the estimated base to the
+        # QP model's own (set by the executor; None: the two frames coincide)
+        self.model_drift: Callable[[], tuple[np.ndarray, np.ndarray]] | None = None
         self._landed_rotation: dict[tuple[int, str], np.ndarray] = {}
         self.resync_requested: int | None = None
         self._swing_drift: dict[tuple[int, str], tuple[np.ndarray, np.ndarray]] = {}
@@ -541,7 +541,9 @@ class ReferenceGenerator:
             # (integrated, closed on the estimate only through the body tasks) drifts from the
             # estimated one by centimetres: aim where the world place is in the model at
             # lift-off
-            turn, move = self._swing_drift.setdefault(key, self.model_drift)
+            if key not in self._swing_drift:
+                self._swing_drift[key] = self.model_drift()
+            turn, move = self._swing_drift[key]
             pb, rb = turn @ pb + move, turn @ rb
         if local >= duration and contact.name in self.feet:
             pb = self._touchdown(segment, frame, contact.name, pb, normal_b,
