@@ -5,9 +5,12 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from contactplan.control.reference import VIA, segments
-from contactplan.plan.via import blend
+from contactplan.plan.candidates import nominal_configurations, phase_candidates
+from contactplan.plan.evaluate import Context, build_problem, evaluate
+from contactplan.plan.via import blend, pose_clearance, via_pose
 from contactplan.spec.project import load_task
 
 DATA = Path(__file__).parent / "data"
@@ -54,3 +57,23 @@ def test_several_vias_are_placed_in_order_at_their_shares() -> None:
     assert [k for _, k in vias] == [f"{VIA}support>b@{s}" for s in (0.25, 0.5, 0.75)]
     times = [t for t, _ in keys]
     assert times == sorted(times)
+
+
+def test_a_move_as_clear_as_its_ends_gets_no_via_pose() -> None:
+    """A via pose is a stop the body makes on the way, worth it only where the way comes
+    closer to the environment than its ends already are: a body resting against a surface at
+    both ends (or leaving one it touches) would otherwise be backed away from it half way,
+    a lurch the controller then executes (as the path check, plan/paths.py, judges moves)."""
+    loaded = load_task(DATA / "seated_foot_out.yaml")
+    ctx = Context.from_task(loaded)
+    k = 1  # right_foot_out: the seated body is within the collision margin of the seat
+    nominals = nominal_configurations(loaded, ctx.robot)
+    descriptor = phase_candidates(loaded, ctx.env, k, nominals[k])[0]
+    q = np.asarray(evaluate(ctx, descriptor)["q"])
+    problem = build_problem(ctx, descriptor, {})
+    held = [c.name for c in problem.contacts]
+    ends = pose_clearance(ctx, problem, q)
+    assert ends < 0.5 * problem.costs.collision_margin  # the case the rule is about
+    entry = via_pose(ctx, descriptor, descriptor, q, q.copy(), held, "a>b")
+    assert entry["blend_clearance"] == pytest.approx(ends)
+    assert entry["pose"] is None and entry["poses"] == []

@@ -26,7 +26,7 @@ from contactplan.plan import evaluate as _evaluate
 from contactplan.plan.candidates import CandidateDescriptor
 from contactplan.plan.evaluate import Context, build_problem
 from contactplan.plan.posture import PoseProblem
-from contactplan.plan.via import BLEND_SAMPLES, blend, blend_clearance
+from contactplan.plan.via import BLEND_SAMPLES, blend, blend_clearance, pose_clearance
 
 PATH_COLLISION_WEIGHT = 1e6  # per m^2 of clearance missing along a move (cf. w1 = 1e4)
 MAX_SEARCHES = 60  # best-sequence searches at most; the last one's sequence is used
@@ -47,14 +47,6 @@ def touching_problem(ctx: Context, a: CandidateDescriptor, b: CandidateDescripto
     pa, pb = problems[a], problems[b]
     return dataclasses.replace(pb, candidate_id=f"{pa.candidate_id}>{pb.candidate_id}",
                                contacts=pa.contacts + pb.contacts)
-
-
-def pose_clearance(ctx: Context, problem: PoseProblem, q: np.ndarray) -> float:
-    """Clearance of a pose as `blend_clearance` measures each of its samples: the sphere
-    model's, or the exact distance to an obstacle where that is smaller."""
-    ctx.robot.update(q)
-    return min(ctx.optimizer.worst_penetration(problem)[0],
-               ctx.exact_clearances(problem)[1].distance)
 
 
 def smallest(values: Sequence[float]) -> float:

@@ -4,7 +4,8 @@ Between two planned poses the controller blends the joints (and the pelvis) stra
 one to the other. Each end is collision-free, the way between need not be: an arm swept
 through a panel, a thigh dragged across a seat edge. For every body move of a
 transition the planner checks the blend with the collision spheres; where it comes closer
-to an obstacle than the phase's collision margin allows, it solves one more pose half way,
+to an obstacle than half the phase's collision margin, and closer than both its ends are
+(a body resting on or leaving a surface is near it by design), it solves one more pose half way,
 with the contacts both ends share pinned half way between where the two ends put them,
 starting from (and drawn to) the blended pose, in static equilibrium like every planned pose.
 The controller then moves through it.
@@ -37,6 +38,14 @@ def blend(qa: np.ndarray, qb: np.ndarray, s: float) -> np.ndarray:
     quat = quat_a.slerp(s, quat_b)
     q[3:7] = [quat.x, quat.y, quat.z, quat.w]
     return q
+
+
+def pose_clearance(ctx: Context, problem: Any, q: np.ndarray) -> float:
+    """Clearance of a pose as `blend_clearance` measures each of its samples: the sphere
+    model's, or the exact distance to an obstacle where that is smaller."""
+    ctx.robot.update(q)
+    return min(ctx.optimizer.worst_penetration(problem)[0],
+               ctx.exact_clearances(problem)[1].distance)
 
 
 def blend_clearance(ctx: Context, problem: Any, qa: np.ndarray, qb: np.ndarray
@@ -101,13 +110,18 @@ def via_pose(ctx: Context, keep: CandidateDescriptor, other: CandidateDescriptor
     clearance_problem = dataclasses.replace(problem, contacts=touching)
     margin = problem.costs.collision_margin if problem.costs.collision_weight > 0 else 0.0
     clearance, pair, exact = blend_clearances(ctx, clearance_problem, qa, qb)
+    # what the move is judged against, as the path check judges it (plan/paths.py): half the
+    # margin, or its ends' own clearance if smaller (a chest leaving a bar starts on it; a
+    # stop that backs the body away from it only makes the move lurch)
+    wanted = min(0.5 * margin, pose_clearance(ctx, clearance_problem, qa),
+                 pose_clearance(ctx, clearance_problem, qb))
     entry: dict[str, Any] = {"move": label, "blend_clearance": clearance, "blend_pair": pair,
                              "pose": None, "poses": [], "exact_clearance": exact.distance,
                              "exact_pair": exact.pair}
-    if clearance >= 0.5 * margin:
+    if clearance >= wanted:
         return entry
     found, _ = _refine(ctx, problem, clearance_problem, qa, qb, clearance, 0.0, 1.0,
-                       0.5 * margin, REFINE_DEPTH, label)
+                       wanted, REFINE_DEPTH, label)
     entry["pose"] = next(r for at, r in found if at == 0.5)
     entry["poses"] = [{"at": at, "pose": r} for at, r in found]
     feasible = [r for _, r in found if r["feasible"]]
