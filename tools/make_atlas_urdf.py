@@ -181,6 +181,11 @@ def named_frames(figures: dict[str, Any]) -> list[Frame]:
     (pc, ps), (tc, ts) = PELVIS_BOX, TORSO_BOX
     frames.append(Frame("pelvis_bottom", "pelvis", (pc[0], pc[1], _r(pc[2] - 0.5 * ps[2]))))
     frames.append(Frame("chest", "utorso", (_r(tc[0] + 0.5 * ts[0]), tc[1], CHEST_Z)))
+    # mid points of the torso box's top side edges (the shoulders' tops): keep-outs hold
+    # them clear of a roof tube beside the head
+    for s, side in (("l", 1.0), ("r", -1.0)):
+        frames.append(Frame(f"{s}_torso_top", "utorso",
+                            (tc[0], _r(tc[1] + side * 0.5 * ts[1]), _r(tc[2] + 0.5 * ts[2]))))
     for s in ("l", "r"):
         sole = figures["sole_points"][f"{s}_foot"]
         xs, ys = (min(sole["x"]), max(sole["x"])), sorted(sole["y"])
