@@ -16,6 +16,7 @@ import pinocchio as pin
 import pybullet as p
 import pytest
 from plan_oracle import assert_static_equilibrium, transition_records, urdf_model
+from scipy.spatial import ConvexHull
 
 from contactplan.emulator.world import RobotBody, build_environment
 from contactplan.plan.planner import plan_task
@@ -184,3 +185,29 @@ def test_a_support_pose_says_why_it_lost_its_force_margin(plan: dict) -> None:
         assert all(r.startswith(categories) for r in reasons), reasons
         margin_corners = [c for c in support["contacts"] if c["force_min"] > 0]
         assert bool(margin_corners) == support["margin"], support["id"]
+
+
+def _inside_by(point: np.ndarray, corners: np.ndarray) -> float:
+    """Signed distance of a 2-D point inside the convex hull of `corners` (negative outside)."""
+    hull = ConvexHull(corners)
+    return float(-np.max(hull.equations[:, :2] @ point + hull.equations[:, 2]))
+
+
+def test_a_pose_on_its_feet_alone_keeps_its_centre_of_mass_inside_them(plan: dict) -> None:
+    """Every support and via pose the body stops at on its feet alone has its centre of mass
+    (pinocchio's, from q) over its soles by a margin, not on their edge: a via pose leaning
+    out over the right sole's outer edge tipped the robot out of the cab before. The margin
+    a force floor of m g / 16 per corner implies is well over a centimetre on Atlas' soles."""
+    model, data = urdf_model(plan)
+    standing = [r for r in transition_records(plan)
+                if r["feasible"] and r.get("margin", True)
+                and {c["contact"] for c in r["contacts"] if c["force_max"] > 0}
+                <= {"l_foot", "r_foot"}]
+    assert standing, "the car egress plan stops on its feet alone"
+    for record in standing:
+        q = np.array(record["q"])
+        com = pin.centerOfMass(model, data, q)
+        pin.framesForwardKinematics(model, data, q)
+        corners = np.array([data.oMf[model.getFrameId(c["frame"])].translation[:2]
+                            for c in record["contacts"] if c["force_max"] > 0])
+        assert _inside_by(com[:2], corners) > 0.01, record["id"]

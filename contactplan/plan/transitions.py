@@ -101,6 +101,18 @@ def pose_record(ctx: Context, problem: Any, q: np.ndarray, verdict: dict[str, An
     }
 
 
+def with_margin(ctx: Context, contacts: list[Any]) -> list[Any]:
+    """`contacts` with the support margin on every corner of a planar contact (a share of
+    the weight, at most half of it spread over all force points): the centre of mass then
+    stays inside the feet's support, not on its edge. Point contacts keep their own bounds
+    (a hand on a bar need not push)."""
+    points = sum(len(c.force_frames) for c in contacts)
+    weight = ctx.robot.mass * 9.81
+    margin = min(SUPPORT_MARGIN * weight, 0.5 * weight / max(points, 1))
+    return [dataclasses.replace(c, force_min=min(max(margin, c.force_min), c.force_max))
+            if c.kind == "planar" else c for c in contacts]
+
+
 def support_pose(ctx: Context, descriptor: CandidateDescriptor, q_start: list[float],
                  moving: list[str]) -> dict[str, Any]:
     """The pose balanced on the phase's contacts minus `moving`, as a plan record.
@@ -118,15 +130,7 @@ def support_pose(ctx: Context, descriptor: CandidateDescriptor, q_start: list[fl
     remaining = [c for c in problem.contacts if c.name not in moving]
     unloaded = [dataclasses.replace(c, force_min=0.0, force_max=0.0)
                 for c in problem.contacts if c.name in moving]
-    points = sum(len(c.force_frames) for c in remaining)
-    weight = ctx.robot.mass * 9.81
-    margin = min(SUPPORT_MARGIN * weight, 0.5 * weight / max(points, 1))
-    contacts = []
-    for c in remaining:
-        # planar contacts keep the margin on each corner; point contacts need not push
-        floor = margin if c.kind == "planar" else c.force_min
-        contacts.append(dataclasses.replace(c, force_min=min(floor, c.force_max)))
-    problem = dataclasses.replace(problem, contacts=contacts + unloaded,
+    problem = dataclasses.replace(problem, contacts=with_margin(ctx, remaining) + unloaded,
                                   candidate_id=f"{problem.candidate_id}/support")
     q0 = np.asarray(q_start)
     problem = dataclasses.replace(problem, q_nominal=q0)

@@ -7,8 +7,9 @@ transition the planner checks the blend with the collision spheres; where it com
 to an obstacle than half the phase's collision margin, and closer than both its ends are
 (a body resting on or leaving a surface is near it by design), it solves one more pose half way,
 with the contacts both ends share pinned half way between where the two ends put them,
-starting from (and drawn to) the blended pose, in static equilibrium like every planned pose.
-The controller then moves through it.
+starting from (and drawn to) the blended pose, in static equilibrium like every planned pose
+and with the support margin of a support pose on its feet (plan/transitions.py). The
+controller then moves through it.
 """
 
 from __future__ import annotations
@@ -22,7 +23,7 @@ import pinocchio as pin
 from contactplan.model.exact_collision import Clearance
 from contactplan.plan.candidates import CandidateDescriptor
 from contactplan.plan.evaluate import Context, build_problem, judge
-from contactplan.plan.transitions import pinned_contacts, pose_record
+from contactplan.plan.transitions import pinned_contacts, pose_record, with_margin
 
 BLEND_SAMPLES = tuple(k / 8 for k in range(1, 8))  # where along a move a blend is checked
 REFINE_DEPTH = 2  # a half that still collides gets its own via pose (up to 3 per move)
@@ -151,11 +152,21 @@ def _refine(ctx: Context, problem: Any, clearance_problem: Any, qa: np.ndarray, 
     middle = blend(qa, qb, 0.5)
     at = 0.5 * (s0 + s1)
     pinned = pinned_contacts(ctx, problem.contacts, [qa, qb])
-    sub = dataclasses.replace(problem, contacts=pinned, q_nominal=middle,
+    # a stop on the way keeps the support margin a support pose keeps (its feet loaded at
+    # every corner, the centre of mass inside, not on the edge): a via pose is where the
+    # body pauses, often on fewer contacts than the phases around it; on the edge when the
+    # margin cannot be kept
+    sub = dataclasses.replace(problem, contacts=with_margin(ctx, pinned), q_nominal=middle,
                               candidate_id=f"{problem.candidate_id}@{at:g}")
     result = ctx.optimizer.solve(sub, q0=middle)
     verdict = judge(ctx, sub, result.q)
-    record = pose_record(ctx, sub, result.q, verdict, {"between": label, "at": at})
+    held = not verdict["violations"]
+    if not held:
+        sub = dataclasses.replace(sub, contacts=pinned)
+        result = ctx.optimizer.solve(sub, q0=result.q)
+        verdict = judge(ctx, sub, result.q)
+    record = pose_record(ctx, sub, result.q, verdict,
+                         {"between": label, "at": at, "margin": held})
     if not record["feasible"]:
         return [(at, record)], clearance
     q_mid = result.q
