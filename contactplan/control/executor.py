@@ -19,8 +19,10 @@ from contactplan.control.hardware import Hardware, SensorData
 from contactplan.control.inputs import OperatorInputs
 from contactplan.control.qp import OnlinePoseOptimizer, Reference
 from contactplan.control.reference import (
+    PlannedContact,
     PlannedPose,
     ReferenceGenerator,
+    looser_floor,
     segments,
 )
 from contactplan.control.servo import Servo
@@ -96,6 +98,7 @@ class Executor:
         self.observer = observer
         self.profile = profile
         self._touching_cache: dict[int, frozenset[tuple[str, str, str]]] = {}
+        self._kept_cache: dict[tuple[int, str], PlannedContact] = {}
         self.timings: dict[str, list[float]] = {"qp": [], "estimator": [], "servo": [],
                                                  "hardware": [], "tick": []}
 
@@ -130,11 +133,27 @@ class Executor:
         a = self.poses[segment_phase]
         b = self.poses[min(segment_phase + 1, len(self.poses) - 1)]
         for name in names:
-            contact = a.contacts.get(name) if self.fsm.segment.kind == "hold" else (
-                b.contacts.get(name) if name in b.contacts else a.contacts.get(name))
+            if self.fsm.segment.kind == "hold":
+                contact = a.contacts.get(name)
+            elif name in a.contacts and name in b.contacts:
+                contact = self._kept_contact(segment_phase, name)
+            else:
+                contact = b.contacts.get(name) if name in b.contacts else a.contacts.get(name)
             if contact is not None:
                 out.append(contact)
         return out
+
+    def _kept_contact(self, phase: int, name: str) -> PlannedContact:
+        """A contact both ends of a transition hold, as the feed-forward bounds it on the way:
+        the next pose's record with, at each force point, the looser of the two poses' lower
+        bounds. The next pose's floor holds only once the body is there: a stand-up that wants
+        every sole corner loaded, applied while the body still leans over one foot, has no
+        balanced normal forces and the feed-forward squeezes the feet together instead."""
+        key = (phase, name)
+        if key not in self._kept_cache:
+            self._kept_cache[key] = looser_floor(self.poses[phase].contacts[name],
+                                                 self.poses[phase + 1].contacts[name])
+        return self._kept_cache[key]
 
     def run(self, max_time: float | None = None) -> ExecutionResult:
         """Run until the behaviour completes, aborts (plus a safe-hold tail) or max_time."""

@@ -9,6 +9,7 @@ loaded foot on its toe, a release takes a contact away along its normal. The sup
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
@@ -50,6 +51,17 @@ class PlannedContact:
     frame: str  # point frame, or sole frame (planar)
     normal: np.ndarray
     points: list[dict[str, Any]]  # plan.json contact records (force points)
+
+
+def looser_floor(a: PlannedContact, b: PlannedContact) -> PlannedContact:
+    """Contact `b` (the next pose's record of a contact both poses hold) with, at each force
+    point, the lower of the two poses' lower force bounds: what the contact may carry on the
+    way from one pose to the other, before the body is where the next pose's floor holds."""
+    floor = {point["frame"]: point["force_min"] for point in a.points}
+    points = [dict(point, force_min=min(point["force_min"],
+                                        floor.get(point["frame"], point["force_min"])))
+              for point in b.points]
+    return dataclasses.replace(b, points=points)
 
 
 @dataclass
