@@ -13,6 +13,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import pinocchio as pin
 
 from contactplan.control.executor import ExecutionResult, Executor, TickRecord
 from contactplan.control.inputs import OperatorInputs
@@ -26,6 +27,7 @@ from contactplan.spec.project import LoadedTask
 
 TF_PERIOD = 20  # ticks: /tf at 50 Hz
 CONTACT_PERIOD = 10  # ticks: /contacts/truth at 100 Hz
+POINTS_PERIOD = 10  # ticks: /desired/points at 100 Hz
 
 
 @dataclass
@@ -50,12 +52,13 @@ class RunSummary:
 class _Recorder:
     """Logs every tick (controller side) plus ground truth from the emulator."""
 
-    def __init__(self, logger: RunLogger, emulator: Emulator, joint_names: list[str],
-                 effort: np.ndarray) -> None:
+    def __init__(self, logger: RunLogger, emulator: Emulator, robot: RobotModel) -> None:
         self.log = logger
         self.emulator = emulator
-        self.names = joint_names
-        self.effort = effort
+        self.robot = robot
+        self.names = robot.joint_names
+        self.effort = robot.effort
+        self._model_data = robot.model.createData()  # the QP's Data is never touched here
         self.ticks = 0
         self.truth_errors: list[float] = []
         self.estimate_errors: list[float] = []
@@ -87,6 +90,8 @@ class _Recorder:
         log.log("/sensors/foot_ft", t, {"sensors": sensors})
         for event in r.events:
             log.phase(event.time, event.phase, event.event, event.reason)
+        if self.ticks % POINTS_PERIOD == 0 and r.model_q is not None:
+            self._log_points(r)
         if self.ticks % CONTACT_PERIOD == 0:
             log.log("/contacts/truth", t, {"contacts": [
                 {"link": c.link, "body": c.body, "normal_force": c.normal_force,
@@ -98,6 +103,23 @@ class _Recorder:
         self.truth_errors.append(float(np.linalg.norm(r.reference.pelvis - truth.position)))
         self.estimate_errors.append(float(np.linalg.norm(e.position - truth.position)))
         self.ticks += 1
+
+    def _log_points(self, r: TickRecord) -> None:
+        """`/desired/points`: each tracked point's reference and where the QP's model has it
+        (a swing that lags its reference, or a model base drifting from the real one, shows
+        here and nowhere else)."""
+        assert r.model_q is not None
+        model, data = self.robot.model, self._model_data
+        pin.framesForwardKinematics(model, data, r.model_q)
+        points = []
+        for frame, target in r.reference.points.items():
+            points.append({"name": frame, "position": target.position,
+                           "velocity": target.velocity,
+                           "model_position": data.oMf[self.robot.frame_id(frame)].translation,
+                           "support": frame in r.hard})
+        self.log.log("/desired/points", r.time, {
+            "model_base": {"position": r.model_q[:3], "orientation": r.model_q[3:7]},
+            "points": points})
 
 
 def _phase_durations(result: ExecutionResult) -> dict[str, float]:
@@ -185,7 +207,7 @@ def execute(loaded: LoadedTask, plan: dict[str, Any], out_dir: Path, *, gui: boo
         logger.metadata("run", {"task": loaded.task.name, "seed": str(seed)})
         if faults is not None:  # what was injected, for replay and failure analysis
             logger.metadata("faults", {"json": json.dumps(faults.as_dict())})
-        recorder = _Recorder(logger, emulator, robot.joint_names, robot.effort)
+        recorder = _Recorder(logger, emulator, robot)
         executor = Executor(robot, loaded.task, poses, supports, emulator, inputs, recorder,
                             profile, vias, Environment.from_spec(loaded.environment))
         result = executor.run(max_time)

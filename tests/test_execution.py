@@ -7,7 +7,9 @@ import json
 from pathlib import Path
 
 import numpy as np
+import pinocchio as pin
 import pytest
+from plan_oracle import urdf_model
 from typer.testing import CliRunner
 
 from contactplan.cli import app
@@ -57,8 +59,38 @@ def test_log_has_every_contract_topic(run_dir: tuple[Path, dict, int]) -> None:
     topics = {topic for topic, _, _ in read_messages(out / "run.mcap")}
     for topic in ("/truth/base", "/estimate/base", "/desired/base", "/joint_states",
                   "/joint_commands", "/contacts/truth", "/sensors/foot_ft", "/phase", "/tf",
-                  "/run/summary"):
+                  "/run/summary", "/desired/points"):
         assert topic in topics
+
+
+def test_point_targets_are_the_model_the_joint_commands_describe(
+        run_dir: tuple[Path, dict, int]) -> None:
+    """`/desired/points` says where the QP's model has each tracked point; recomputed here with
+    pinocchio alone from the logged model base and `/joint_commands` (the model's joints), and
+    the right foot is seen swinging (tracked, not a support) and then landed (a support)."""
+    out, _, _ = run_dir
+    model, data = urdf_model(json.loads((out / "plan.json").read_text()))
+    commands = {}
+    for _, t, message in read_messages(out / "run.mcap", topics=["/joint_commands"]):
+        commands[round(t, 6)] = message
+    checked, swinging, landed = 0, 0, 0
+    for _, t, message in read_messages(out / "run.mcap", topics=["/desired/points"]):
+        command = commands[round(t, 6)]
+        q = np.zeros(model.nq)
+        q[:3] = message["model_base"]["position"]
+        q[3:7] = message["model_base"]["orientation"]
+        for name, value in zip(command["name"], command["position"], strict=True):
+            q[model.joints[model.getJointId(name)].idx_q] = value
+        pin.framesForwardKinematics(model, data, q)
+        for point in message["points"]:
+            where = data.oMf[model.getFrameId(point["name"])].translation
+            assert np.linalg.norm(where - point["model_position"]) < 1e-9, (t, point["name"])
+            checked += 1
+            if point["name"] == "r_foot_sole":
+                swinging += not point["support"]
+                landed += point["support"] and swinging > 0
+    assert checked > 1000
+    assert swinging > 10 and landed > 10
 
 
 def test_controller_never_imports_the_emulator() -> None:

@@ -127,6 +127,21 @@ def tick_messages(k: int) -> list[Logged]:
                 },
             )
         )
+    if k % 10 == 5:
+        out.append(
+            (
+                "/desired/points",
+                t,
+                {
+                    "model_base": {"position": base, "orientation": _quat(0.1 * t, 2)},
+                    "points": [
+                        {"name": "r_foot_sole", "position": [0.3, -0.5, 0.4 + 0.01 * t],
+                         "velocity": [0.0, 0.0, 0.01], "model_position": [0.3, -0.48, 0.4],
+                         "support": False},
+                    ],
+                },
+            )
+        )
     if k % 20 == 0:
         frames = [("world", "pelvis", base, _quat(0.1 * t, 2))]
         frames += [

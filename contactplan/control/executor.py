@@ -47,6 +47,8 @@ class TickRecord:
     support: list[str]
     events: list[PhaseEvent]
     segment: str
+    model_q: np.ndarray | None = None  # the QP model's configuration after this tick
+    hard: frozenset[str] = frozenset()  # point frames that were hard constraints this tick
 
 
 @dataclass
@@ -193,10 +195,10 @@ class Executor:
             if self.inputs is not None:
                 self.inputs.apply(now, reference, self.robot)
             support = self._support(support_names, self.fsm.segment.phase)
+            hard = frozenset({c.frame for c in support} | self.reference.planted)
             theta_d, thetadot_d = self.qp.step(
                 reference, estimate.position, estimate.orientation, estimate.velocity,
-                sensors.imu_angular_velocity,
-                {c.frame for c in support} | self.reference.planted,
+                sensors.imu_angular_velocity, set(hard),
                 self._touching(self.fsm.segment.phase))
             t2 = time.perf_counter()
             tau_d = self.statics.update(self.qp.q, support, reference.torques,
@@ -223,7 +225,7 @@ class Executor:
             if self.observer is not None:
                 self.observer(TickRecord(now, sensors, estimate, reference, theta_d, thetadot_d,
                                          tau_d, command, support_names, events,
-                                         self.fsm.segment.kind))
+                                         self.fsm.segment.kind, self.qp.q, hard))
             if self.profile:
                 for key, value in (("estimator", t1 - t0), ("qp", t2 - t1), ("servo", t3 - t2),
                                    ("hardware", t4 - t3), ("tick", t4 - t0)):

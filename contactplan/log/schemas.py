@@ -263,6 +263,45 @@ CONTACTS = TopicSchema(
     ),
 )
 
+POINT_TARGETS = TopicSchema(
+    "contactplan.PointTargets",
+    _root(
+        _object(
+            "contactplan.PointTargets",
+            "What the online QP tracks and where its internal model is: each reference point's "
+            "target and the model's position of that point, with the model's floating base "
+            "(the model integrates its own base, so it can drift from the real one)",
+            {
+                "model_base": _object(
+                    "contactplan.ModelBase",
+                    "The QP model's floating base (world frame)",
+                    {
+                        "position": _vector(3, "model pelvis origin [m]"),
+                        "orientation": _vector(4, "model pelvis quaternion [qx, qy, qz, qw]"),
+                    },
+                ),
+                "points": {
+                    "type": "array",
+                    "description": "every point the QP tracks this tick (contacts, swings)",
+                    "items": _object(
+                        "contactplan.PointTarget",
+                        "One tracked robot point",
+                        {
+                            "name": _string("robot frame"),
+                            "position": _vector(3, "reference position, world frame [m]"),
+                            "velocity": _vector(3, "reference velocity [m/s]"),
+                            "model_position": _vector(
+                                3, "the point in the QP's model after this tick [m]"),
+                            "support": {"type": "boolean",
+                                        "description": "a hard (supporting) contact this tick"},
+                        },
+                    ),
+                },
+            },
+        )
+    ),
+)
+
 FOOT_FT = TopicSchema(
     "contactplan.FootForceTorque",
     _root(
@@ -341,6 +380,7 @@ TOPICS: dict[str, TopicSchema] = {
     "/truth/base": BASE_STATE,
     "/estimate/base": BASE_ESTIMATE,
     "/desired/base": BASE_DESIRED,
+    "/desired/points": POINT_TARGETS,
     "/joint_states": JOINT_STATE,
     "/joint_commands": JOINT_COMMAND,
     "/contacts/truth": CONTACTS,
