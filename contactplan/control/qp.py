@@ -216,9 +216,12 @@ class OnlinePoseOptimizer:
             gain = self._gains("foot_position" if point.rotation is not None else point.gains)
             jac = robot.jacobian(frame)
             x = robot.position(frame)
-            position.target_world = _pd3(dt, gain.kp, gain.kd, x,
-                                         np.asarray(point.position, dtype=float), x,
-                                         np.asarray(point.velocity, dtype=float), jac[:3] @ v)
+            velocity = np.asarray(point.velocity, dtype=float)
+            target = _pd3(dt, gain.kp, gain.kd, x, np.asarray(point.position, dtype=float), x,
+                          velocity, jac[:3] @ v)
+            if self.spec.velocity_feedforward and frame not in support:
+                target = target + dt * velocity  # track the motion, not only the place
+            position.target_world = target
             priority = "hard" if frame in support else "soft"
             self._configure(position, frame, priority, gain.weight)
             if orientation is not None:

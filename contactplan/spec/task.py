@@ -414,6 +414,13 @@ class ControllerSpec(Spec):
     avoid_collisions: AvoidanceSpec | None = Field(
         None, description="online collision avoidance against the environment; null: off"
     )
+    velocity_feedforward: bool = Field(
+        False,
+        description="add a moving point's reference velocity to its task (swings, approaches): "
+        "Eq. 6's PD alone lags a target moving at v by v / kp (7 cm at a 3 s seated swing's "
+        "peak speed with Table I's kp = 4), so the foot comes down short of where it is aimed; "
+        "false: Eq. 6 exactly. Supporting contacts never get it",
+    )
     base_feedback: Literal["tasks", "reset"] = Field(
         "tasks",
         description="tasks: the QP's model integrates its own floating base (Eq. 7) and the "
