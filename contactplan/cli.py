@@ -377,17 +377,28 @@ def plan_summary(document: dict) -> dict:
             "best_cost": min((c["pose_cost"] for c in feasible), default=None),
             "solve_time": sum(c["solve_time"] for c in phase["candidates"]),
         })
-    from contactplan.plan.planfile import colliding_moves
+    from contactplan.plan.planfile import colliding_moves, unreachable_swings
 
     return {"task": document["task"], "sequence": document["sequence"],
             "total_cost": document["total_cost"], "phases": phases,
             "planning_time": document.get("planning_time"),
-            "colliding_moves": colliding_moves(document)}
+            "colliding_moves": colliding_moves(document),
+            "unreachable_swings": unreachable_swings(document)}
 
 
 def warn_colliding_moves(document: dict) -> None:
-    """Say on stderr which moves of the chosen sequence the planner could not make clear."""
-    from contactplan.plan.planfile import colliding_moves
+    """Say on stderr which moves of the chosen sequence the planner could not make clear, and
+    which swings the limb cannot follow."""
+    from contactplan.plan.planfile import colliding_moves, unreachable_swings
+
+    for swing in unreachable_swings(document):
+        limits = ", ".join(swing["joints_at_limit"])
+        why = f" ({limits} at a limit)" if limits else ""
+        typer.echo(f"warning: the swing of {swing['swing']} ({swing['from']} -> {swing['to']}) "
+                   f"cannot follow its arc: the limb stays {100 * swing['reach_error']:.1f} cm "
+                   f"from it {100 * swing['at']:.0f} % of the way{why}; the foot will come down "
+                   "early and land short (lower the clearance, or choose a landing the limb "
+                   "reaches with its joints off their limits)", err=True)
 
     for move in colliding_moves(document):
         where = f" ({move['pair']})" if move["pair"] else ""

@@ -211,3 +211,86 @@ def test_a_pose_on_its_feet_alone_keeps_its_centre_of_mass_inside_them(plan: dic
         corners = np.array([data.oMf[model.getFrameId(c["frame"])].translation[:2]
                             for c in record["contacts"] if c["force_max"] > 0])
         assert _inside_by(com[:2], corners) > 0.01, record["id"]
+
+
+def _limb_objective(model: pin.Model, frame: str, q_body: np.ndarray, target: np.ndarray,
+                    rotation: np.ndarray):
+    """The limb joints' bounds and the squared distance of `frame` to (target, rotation),
+    position [m] and orientation [rad] weighed alike (the QP's foot tasks), built here from
+    the URDF alone."""
+    data = model.createData()
+    fid = model.getFrameId(frame)
+    chain = [j for j in model.supports[model.frames[fid].parentJoint] if j > 1]
+    rows = [model.joints[j].idx_q for j in chain]
+
+    def cost(x: np.ndarray) -> float:
+        q = q_body.copy()
+        q[rows] = x
+        pin.framesForwardKinematics(model, data, q)
+        place = data.oMf[fid]
+        return float(np.sum((place.translation - target) ** 2)
+                     + np.sum(pin.log3(place.rotation @ rotation.T) ** 2))
+
+    def miss(x: np.ndarray) -> float:
+        q = q_body.copy()
+        q[rows] = x
+        pin.framesForwardKinematics(model, data, q)
+        return float(np.linalg.norm(data.oMf[fid].translation - target))
+
+    bounds = list(zip(model.lowerPositionLimit[rows], model.upperPositionLimit[rows],
+                      strict=True))
+    return rows, bounds, cost, miss
+
+
+def test_the_seated_swing_is_out_of_the_legs_reach_and_the_left_swing_is_not(
+        loaded: LoadedTask, plan: dict) -> None:
+    """The plan says the seated right leg cannot follow its swing's arc (its hip roll at the
+    limit: on the emulator that foot lands 6-9 cm short) and the left one can. Checked with
+    another optimizer (L-BFGS-B on the URDF, several starts) at the arc points."""
+    from scipy.optimize import minimize
+
+    from contactplan.control.motions import slerp, swing_path
+    from contactplan.spec.task import SwingMotion
+
+    model, data = urdf_model(plan)
+    by_id = {c["id"]: c for phase in plan["phases"] for c in phase["candidates"]}
+    transitions = {t["from"]: t for t in plan["transitions"]}
+    specs = {t.from_: t for t in loaded.task.transitions}
+
+    def unit(q: list[float]) -> np.ndarray:
+        out = np.array(q, dtype=float)
+        out[3:7] /= np.linalg.norm(out[3:7])
+        return out
+
+    def best_miss(source: str, s: float) -> float:
+        k = [phase["name"] for phase in plan["phases"]].index(source)
+        entry, check = transitions[source], transitions[source]["swing_checks"][0]
+        motion = next(m for m in specs[source].motions if isinstance(m, SwingMotion))
+        support = entry["support_pose"]
+        q_start = unit(support["q"] if support and support["feasible"]
+                       else by_id[plan["sequence"][k]]["q"])
+        q_end = unit(by_id[plan["sequence"][k + 1]]["q"])
+        fid = model.getFrameId(check["frame"])
+        ends = []
+        for q in (q_start, q_end):
+            pin.framesForwardKinematics(model, data, q)
+            ends.append(data.oMf[fid].copy())
+        up = np.array([0.0, 0.0, 1.0])  # floor pan and platform tops
+        target, _ = swing_path(ends[0].translation, ends[1].translation, up, up, motion.lift,
+                               motion.clearance, s, 1.0)
+        rotation = slerp(ends[0].rotation, ends[1].rotation, s, 1.0)
+        rows, bounds, cost, miss = _limb_objective(model, check["frame"], q_start, target,
+                                                   rotation)
+        found = [minimize(cost, np.clip(x0, *np.transpose(bounds)), method="L-BFGS-B",
+                          bounds=bounds) for x0 in (q_start[rows], q_end[rows],
+                                                    0.5 * (q_start[rows] + q_end[rows]))]
+        return miss(min(found, key=lambda r: r.fun).x)
+
+    seated = transitions["sit"]["swing_checks"][0]
+    assert seated["swing"] == "r_foot" and seated["reach_error"] > 0.05
+    assert "r_leg_hpx" in seated["joints_at_limit"]
+    assert abs(best_miss("sit", seated["at"]) - seated["reach_error"]) < 0.005
+    left = transitions["move_right_inside"]["swing_checks"][0]
+    assert left["swing"] == "l_foot" and left["reach_error"] < 0.01
+    for s in np.linspace(0.1, 1.0, 10):
+        assert best_miss("move_right_inside", float(s)) < 0.01

@@ -64,6 +64,19 @@ def test_an_output_path_that_is_a_file_is_refused(tmp_path: Path) -> None:
         assert "Traceback" not in done.stderr
 
 
+def test_swings_the_limb_cannot_follow_are_reported() -> None:
+    from contactplan.plan.planfile import unreachable_swings
+
+    check = {"swing": "r_foot", "frame": "r_foot_sole", "at": 0.8,
+             "joints_at_limit": ["r_leg_hpx"]}
+    document = {"transitions": [
+        {"from": "a", "to": "b", "swing_checks": [dict(check, reach_error=0.07)]},
+        {"from": "b", "to": "c", "swing_checks": [dict(check, reach_error=0.004)]},
+        {"from": "c", "to": "d"}]}  # a plan written before the check, or no swing
+    assert unreachable_swings(document) == [{"from": "a", "to": "b", **check,
+                                             "reach_error": 0.07}]
+
+
 def test_moves_still_colliding_are_reported() -> None:
     """A move counts by its path through its via poses when it has feasible ones, else by
     its straight blend; it is reported when it goes deeper into the environment than both of

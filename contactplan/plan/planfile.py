@@ -139,3 +139,19 @@ def colliding_moves(document: dict[str, Any]) -> list[dict[str, Any]]:
                             "ends": ends if math.isfinite(ends) else None,
                             "pair": pair, "geometry": geometry})
     return out
+
+
+SWING_REACH_TOLERANCE = 0.01  # m a swing's frame may stay from its arc before it is reported
+
+
+def unreachable_swings(document: dict[str, Any]) -> list[dict[str, Any]]:
+    """The swings of the chosen sequence whose limb cannot follow the controller's arc
+    (`swing_checks` farther than SWING_REACH_TOLERANCE from it): such a foot comes down early
+    and lands short of its target. One entry per swing: `from`, `to` and the check's record
+    (`swing`, `frame`, `reach_error` [m], `at` (0..1 along the arc), `joints_at_limit`)."""
+    out = []
+    for transition in document.get("transitions", []):
+        for check in transition.get("swing_checks", []):
+            if check["reach_error"] > SWING_REACH_TOLERANCE:
+                out.append({"from": transition["from"], "to": transition["to"], **check})
+    return out

@@ -37,6 +37,7 @@ from contactplan.plan.graph import value_iteration as run_value_iteration
 from contactplan.plan.kept import disconnect_slides, kept_contacts, kept_corners
 from contactplan.plan.paths import PathChecker, lazy_best_sequence
 from contactplan.plan.planfile import PLAN_FORMAT, display_path
+from contactplan.plan.swings import swing_checks
 from contactplan.plan.transitions import moving_points, support_in_worker, support_pose
 from contactplan.plan.via import via_pose
 from contactplan.spec.project import LoadedTask
@@ -214,6 +215,8 @@ def _plan(loaded: LoadedTask, ctx: Context, descriptors: list[CandidateDescripto
         raise InfeasiblePlanError(reports, document, disconnection(loaded, by_phase)) from None
     document["transitions"] = support_poses(loaded, descriptors, by_phase, sequence, ctx,
                                             supports, pool)
+    swing_checks(ctx, loaded, by_id, {r["id"]: r for layer in by_phase for r in layer},
+                 sequence, document["transitions"])
     document["sequence"] = sequence
     document["total_cost"] = total
     document["value_iteration_sweeps"] = sweeps
