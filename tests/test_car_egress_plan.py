@@ -214,7 +214,7 @@ def test_a_pose_on_its_feet_alone_keeps_its_centre_of_mass_inside_them(plan: dic
 
 
 def _limb_objective(model: pin.Model, frame: str, q_body: np.ndarray, target: np.ndarray,
-                    rotation: np.ndarray):
+                    rotation: np.ndarray, orientation_weight: float = 1.0):
     """The limb joints' bounds and the squared distance of `frame` to (target, rotation),
     position [m] and orientation [rad] weighed alike (the QP's foot tasks), built here from
     the URDF alone."""
@@ -228,8 +228,8 @@ def _limb_objective(model: pin.Model, frame: str, q_body: np.ndarray, target: np
         q[rows] = x
         pin.framesForwardKinematics(model, data, q)
         place = data.oMf[fid]
-        return float(np.sum((place.translation - target) ** 2)
-                     + np.sum(pin.log3(place.rotation @ rotation.T) ** 2))
+        return float(np.sum((place.translation - target) ** 2) + orientation_weight
+                     * np.sum(pin.log3(place.rotation @ rotation.T) ** 2))
 
     def miss(x: np.ndarray) -> float:
         q = q_body.copy()
@@ -262,7 +262,7 @@ def test_the_seated_swing_is_out_of_the_legs_reach_and_the_left_swing_is_not(
         out[3:7] /= np.linalg.norm(out[3:7])
         return out
 
-    def best_miss(source: str, s: float) -> float:
+    def best_miss(source: str, s: float, weight: float = 1.0) -> float:
         k = [phase["name"] for phase in plan["phases"]].index(source)
         entry, check = transitions[source], transitions[source]["swing_checks"][0]
         motion = next(m for m in specs[source].motions if isinstance(m, SwingMotion))
@@ -280,7 +280,7 @@ def test_the_seated_swing_is_out_of_the_legs_reach_and_the_left_swing_is_not(
                                motion.clearance, s, 1.0)
         rotation = slerp(ends[0].rotation, ends[1].rotation, s, 1.0)
         rows, bounds, cost, miss = _limb_objective(model, check["frame"], q_start, target,
-                                                   rotation)
+                                                   rotation, weight)
         found = [minimize(cost, np.clip(x0, *np.transpose(bounds)), method="L-BFGS-B",
                           bounds=bounds) for x0 in (q_start[rows], q_end[rows],
                                                     0.5 * (q_start[rows] + q_end[rows]))]
@@ -290,6 +290,26 @@ def test_the_seated_swing_is_out_of_the_legs_reach_and_the_left_swing_is_not(
     assert seated["swing"] == "r_foot" and seated["reach_error"] > 0.05
     assert "r_leg_hpx" in seated["joints_at_limit"]
     assert abs(best_miss("sit", seated["at"]) - seated["reach_error"]) < 0.005
+    # a swing that lets the sole turn on the way (`orientation_weight`) stays on its arc
+    from contactplan.plan.evaluate import Context, build_problem
+    from contactplan.plan.planner import all_candidates
+    from contactplan.plan.swings import swing_reach
+
+    ctx = Context.from_task(loaded)
+    descriptors = {f"{loaded.task.phases[d.phase].name}/{d.index}": d
+                   for d in all_candidates(loaded, ctx)}
+    motion = next(m for m in specs["sit"].motions if isinstance(m, SwingMotion))
+    support = transitions["sit"]["support_pose"]
+    start = support["q"] if support and support["feasible"] else by_id[plan["sequence"][0]]["q"]
+    contact = {}
+    for k in (0, 1):
+        problem = build_problem(ctx, descriptors[plan["sequence"][k]], {})
+        contact[k] = next((c for c in problem.contacts if c.name == "r_foot"), None)
+    turned = swing_reach(ctx.robot, motion.model_copy(update={"orientation_weight": 0.01}),
+                         contact[0], contact[1], unit(start),
+                         unit(by_id[plan["sequence"][1]]["q"]))
+    assert turned.error < 0.01
+    assert best_miss("sit", turned.at, 0.01) < 0.01
     left = transitions["move_right_inside"]["swing_checks"][0]
     assert left["swing"] == "l_foot" and left["reach_error"] < 0.01
     for s in np.linspace(0.1, 1.0, 10):

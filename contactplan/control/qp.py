@@ -32,6 +32,7 @@ class PointTarget:
     velocity: np.ndarray = field(default_factory=lambda: np.zeros(3))
     rotation: np.ndarray | None = None  # desired world rotation (frame tasks)
     gains: str = "hand_position"  # which Table I row
+    orientation_weight: float = 1.0  # share of the row's weight the orientation task gets
 
 
 @dataclass
@@ -97,6 +98,12 @@ class OnlinePoseOptimizer:
         torso = robot.spec.torso_link if robot.spec else "torso"
         self.torso_task = self.solver.add_orientation_task(torso, np.eye(3))
         self.torso_task.configure("torso", "soft", g.torso_orientation.weight)
+        self.pelvis_rotation_task: placo.OrientationTask | None = None
+        if g.pelvis_orientation.weight > 0:
+            self.pelvis_rotation_task = self.solver.add_orientation_task(self.base_frame,
+                                                                         np.eye(3))
+            self.pelvis_rotation_task.configure("pelvis_orientation", "soft",
+                                                g.pelvis_orientation.weight)
         self.torso_frame = torso
         self.point_tasks: dict[str, tuple[placo.PositionTask, placo.OrientationTask | None]] = {}
         # (name, priority, weight) last given to each point task's configure(): re-sending the
@@ -209,6 +216,12 @@ class OnlinePoseOptimizer:
         omega = robot.jacobian(self.torso_frame)[3:] @ v
         rate = gain.kp * pin.log3(reference.torso_rotation @ r_measured.T) - gain.kd * omega
         self.torso_task.R_world_frame = pin.exp3(dt * rate) @ r_now
+        if self.pelvis_rotation_task is not None:
+            # the model's pelvis turns towards the measured one (x: the model, x_d: the IMU)
+            gain = g.pelvis_orientation
+            r_model = robot.rotation(base_frame)
+            error = pin.log3(rotation_from_quat(base_orientation_xyzw) @ r_model.T)
+            self.pelvis_rotation_task.R_world_frame = pin.exp3(dt * gain.kp * error) @ r_model
         # contact and swing points
         self._set_active(reference)
         for frame, point in reference.points.items():
@@ -229,7 +242,9 @@ class OnlinePoseOptimizer:
                     r_now = robot.rotation(frame)
                     rate = gain.kp * pin.log3(point.rotation @ r_now.T) - gain.kd * (jac[3:] @ v)
                     orientation.R_world_frame = pin.exp3(dt * rate) @ r_now
-                    self._configure(orientation, frame + "_orientation", priority, gain.weight)
+                    share = 1.0 if frame in support else point.orientation_weight
+                    self._configure(orientation, frame + "_orientation", priority,
+                                    gain.weight * share)
                 else:
                     self._configure(orientation, frame + "_orientation", "soft", 0.0)
         if self.avoidance is not None:

@@ -582,7 +582,8 @@ class ReferenceGenerator:
                     s = min(max((local / duration - 0.5) * 2, 0.0), 1.0)
                     lateral = rotation[:, 1]
                     rotation = pin.exp3(-motion.toe_up * s * lateral) @ rotation
-            return PointTarget(position, rate, rotation, gains), False, False
+            return PointTarget(position, rate, rotation, gains, motion.orientation_weight), \
+                False, False
         if key in self._landed:
             # where it landed, plus what the foot-force admittance has added since
             pb = b.frames[frame][0] + self.offsets.get(frame, np.zeros(3))

@@ -141,6 +141,14 @@ def _connectivity_points(loaded: LoadedTask, a: int, b: int) -> list[str]:
     return names
 
 
+def all_candidates(loaded: LoadedTask, ctx: Context) -> list[CandidateDescriptor]:
+    """Every candidate `plan_task` solves, phase by phase (deterministic: a plan's record
+    `phase/index` is `all_candidates(...)` entry of that phase and index)."""
+    nominals = nominal_configurations(loaded, ctx.robot)
+    return [d for p in range(len(loaded.task.phases))
+            for d in phase_candidates(loaded, ctx.env, p, nominals[p])]
+
+
 def plan_task(loaded: LoadedTask, workers: int | None = None,
               progress: Progress | None = None) -> tuple[dict[str, Any], list[PhaseReport]]:
     """Plan a task; returns the plan document and per-phase reports.
@@ -150,9 +158,7 @@ def plan_task(loaded: LoadedTask, workers: int | None = None,
     started = time.perf_counter()
     workers = workers or os.cpu_count() or 1
     ctx = Context.from_task(loaded)  # one set of models: candidates, workers, support poses
-    nominals = nominal_configurations(loaded, ctx.robot)
-    descriptors = [d for p in range(len(loaded.task.phases))
-                   for d in phase_candidates(loaded, ctx.env, p, nominals[p])]
+    descriptors = all_candidates(loaded, ctx)
     pool = _pool(ctx, workers) if workers > 1 and len(descriptors) > 1 else None
     try:
         return _plan(loaded, ctx, descriptors, workers, progress, pool, started)

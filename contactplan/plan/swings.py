@@ -90,16 +90,17 @@ class _Limb:
 
 
 def _closest(limb: _Limb, target: np.ndarray, rotation: np.ndarray | None,
-             starts: list[np.ndarray]) -> np.ndarray:
+             starts: list[np.ndarray], scale: float = ORIENTATION_SCALE) -> np.ndarray:
     """The limb joints, within their limits, that bring the frame closest to `target` (and
-    `rotation`, weighed by ORIENTATION_SCALE): bounded least squares from each start."""
+    `rotation`, its error weighed by `scale` [m/rad]): bounded least squares from each
+    start."""
 
     def residual(x: np.ndarray) -> np.ndarray:
         now = limb.placement(x)
         error = now.translation - target
         if rotation is None:
             return error
-        return np.concatenate([error, ORIENTATION_SCALE * pin.log3(now.rotation @ rotation.T)])
+        return np.concatenate([error, scale * pin.log3(now.rotation @ rotation.T)])
 
     def jacobian(x: np.ndarray) -> np.ndarray:
         jac = limb.jacobian(x)  # placement() came first at x: the Data is current
@@ -107,7 +108,7 @@ def _closest(limb: _Limb, target: np.ndarray, rotation: np.ndarray | None,
             return jac[:3]
         # d log3(E)/dt = Jlog3(E) E^T omega for E = R Rd^T, omega the world angular velocity
         error = limb.data.oMf[limb.fid].rotation @ rotation.T
-        return np.vstack([jac[:3], ORIENTATION_SCALE * pin.Jlog3(error) @ error.T @ jac[3:]])
+        return np.vstack([jac[:3], scale * pin.Jlog3(error) @ error.T @ jac[3:]])
 
     best, cost = starts[0], np.inf
     for start in starts:
@@ -132,13 +133,15 @@ def swing_reach(robot: RobotModel, motion: SwingMotion, start: ContactTarget | N
     limb = _Limb(robot, end.frame, q_start)  # the body stays where the swing starts
     normal_a = start.surface.normal if start is not None else np.array([0.0, 0.0, 1.0])
     planar = end.kind == "planar"
+    # the swing's orientation weight is a share of the squared error's: its root scales it
+    scale = ORIENTATION_SCALE * float(np.sqrt(motion.orientation_weight))
     x = q_start[limb.rows].copy()
     worst = SwingReach(motion.swing, end.frame, 0.0, 0.0, ())
     for s in np.linspace(0.0, 1.0, SWING_SAMPLES + 1)[1:]:
         target, _ = swing_path(a.translation, b.translation, normal_a, end.surface.normal,
                                motion.lift, motion.clearance, float(s), 1.0)
         rotation = slerp(a.rotation, b.rotation, float(s), 1.0) if planar else None
-        x = _closest(limb, target, rotation, [x, q_start[limb.rows], q_end[limb.rows]])
+        x = _closest(limb, target, rotation, [x, q_start[limb.rows], q_end[limb.rows]], scale)
         miss = float(np.linalg.norm(target - limb.placement(x).translation))
         if miss > worst.error:
             worst = SwingReach(motion.swing, end.frame, miss, float(s), limb.at_limit(x))

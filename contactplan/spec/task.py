@@ -216,6 +216,13 @@ class SwingMotion(Spec):
         "hard", description="soft: toe up, heel first, compliant ankle; hard: sole flat"
     )
     toe_up: NonNegative = Field(0.1, description="soft touchdown: toe-up tilt [rad]")
+    orientation_weight: Annotated[float, Field(ge=0.0, le=1.0)] = Field(
+        1.0,
+        description="share of the foot task's weight the sole's orientation gets while it "
+        "swings (the QP weighs position [m] and orientation [rad] alike otherwise): below 1 "
+        "the leg may turn the sole on the way to stay on the arc (a seated leg at its "
+        "hip-roll limit cannot hold both); from touchdown on the sole gets its full weight",
+    )
 
 
 class RotateFootMotion(Spec):
@@ -348,6 +355,13 @@ class ControllerTasksSpec(Spec):
     )
     torso_orientation: TaskGainSpec = Field(
         TaskGainSpec(weight=500.0, kp=2.0, kd=0.0), description="torso link orientation"
+    )
+    pelvis_orientation: TaskGainSpec = Field(
+        TaskGainSpec(weight=0.0, kp=10.0, kd=0.0),
+        description="the QP model's pelvis orientation towards the IMU's (not in Table I; "
+        "weight 0: off). The model integrates its own floating base and nothing else ties "
+        "its orientation to the real one: a seated model rolls its pelvis to reach where the "
+        "real pelvis, on its seat, cannot, and the real foot then misses by centimetres",
     )
 
 

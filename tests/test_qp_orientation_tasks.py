@@ -1,0 +1,101 @@
+"""Two orientation weights of the online QP: the model's pelvis held to the IMU's, and a
+swinging sole's orientation traded for its position."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+import yaml
+
+from contactplan.control.qp import OnlinePoseOptimizer, PointTarget, Reference
+from contactplan.model.robot import RobotModel, quat_from_rpy
+from contactplan.spec.robot import RobotSpec
+from contactplan.spec.task import ControllerSpec, ControllerTasksSpec, TaskGainSpec
+
+ROOT = Path(__file__).resolve().parents[1]
+URDF = ROOT / "robots" / "atlas" / "atlas.urdf"
+
+
+def _robot() -> tuple[RobotModel, RobotSpec, np.ndarray]:
+    spec = RobotSpec.model_validate(yaml.safe_load((URDF.parent / "robot.yaml").read_text()))
+    robot = RobotModel(URDF, spec)
+    q0 = robot.neutral()
+    for side in ("l", "r"):
+        for joint, value in (("hpy", -0.4), ("kny", 0.8), ("aky", -0.4)):
+            q0[7 + robot.joint_index(f"{side}_leg_{joint}")] = value
+    robot.update(q0)
+    return robot, spec, q0
+
+
+def _reference(robot: RobotModel, spec: RobotSpec, q0: np.ndarray,
+               points: dict[str, PointTarget]) -> Reference:
+    return Reference(q0[7:].copy(), np.zeros(len(q0) - 7), q0[:3].copy(), np.zeros(3),
+                     robot.com(), np.zeros(3), robot.rotation(spec.torso_link), points,
+                     np.zeros(len(q0) - 7))
+
+
+def _pelvis_roll_after(weight: float, imu_roll: float, ticks: int = 300) -> float:
+    """The QP model's pelvis roll after `ticks` with both soles hard and the IMU saying the
+    pelvis is rolled by `imu_roll` (the model starts level)."""
+    robot, spec, q0 = _robot()
+    soles = [spec.feet[f].sole for f in spec.feet]
+    points = {s: PointTarget(robot.position(s), rotation=robot.rotation(s),
+                             gains="foot_position") for s in soles}
+    reference = _reference(robot, spec, q0, points)
+    tasks = ControllerTasksSpec(pelvis_orientation=TaskGainSpec(weight=weight, kp=10.0, kd=0.0))
+    qp = OnlinePoseOptimizer(robot, ControllerSpec(tasks=tasks))
+    qp.reset(q0)
+    imu = quat_from_rpy((imu_roll, 0.0, 0.0))
+    for _ in range(ticks):
+        qp.step(reference, qp.q[:3], imu, np.zeros(3), np.zeros(3), set(soles))
+    robot.update(qp.q)
+    return float(pin.rpy.matrixToRpy(robot.rotation(spec.base_link))[0])
+
+
+def test_the_model_pelvis_turns_to_the_imu_only_with_the_task() -> None:
+    roll = 0.05
+    # with it the model's pelvis follows the IMU with the task's kp (10/s): after 0.3 s it
+    # has closed most of the gap (the feet held, the legs turn under it)
+    assert abs(_pelvis_roll_after(500.0, roll) - roll) < 0.2 * roll
+    # without it (Table I) nothing ties the model's pelvis to the real one
+    assert abs(_pelvis_roll_after(0.0, roll)) < 0.1 * roll
+
+
+def _sole_miss(orientation_weight: float, ticks: int = 1500) -> tuple[float, float]:
+    """A seated model (the pelvis on a point like a seat's, held level by the pelvis
+    orientation task as a real seat holds it, the left foot planted) aims its right sole 40 cm
+    outward on the floor with the sole level: how far from the target it settles, and its hip
+    roll."""
+    robot, spec, q0 = _robot()
+    for side in ("l", "r"):
+        for joint, value in (("hpy", -1.5559), ("kny", 2.15), ("aky", -0.55)):
+            q0[7 + robot.joint_index(f"{side}_leg_{joint}")] = value
+    robot.update(q0)
+    left, right = spec.feet["l_foot"].sole, spec.feet["r_foot"].sole
+    target = robot.position(right) + np.array([0.05, -0.40, 0.0])
+    seat = "pelvis_bottom"
+    points = {left: PointTarget(robot.position(left), rotation=robot.rotation(left),
+                                gains="foot_position"),
+              seat: PointTarget(robot.position(seat)),
+              right: PointTarget(target, rotation=robot.rotation(right), gains="foot_position",
+                                 orientation_weight=orientation_weight)}
+    tasks = ControllerTasksSpec(pelvis_orientation=TaskGainSpec(weight=500.0, kp=10.0, kd=0.0))
+    qp = OnlinePoseOptimizer(robot, ControllerSpec(tasks=tasks))
+    qp.reset(q0)
+    reference = _reference(robot, spec, q0, points)
+    for _ in range(ticks):
+        qp.step(reference, qp.q[:3], q0[3:7], np.zeros(3), np.zeros(3), {left, seat})
+    robot.update(qp.q)
+    return (float(np.linalg.norm(robot.position(right) - target)),
+            float(qp.q[7 + robot.joint_index("r_leg_hpx")]))
+
+
+def test_a_lighter_sole_orientation_lets_a_seated_leg_reach_farther() -> None:
+    robot, _, _ = _robot()
+    hip_roll_limit = robot.q_min[robot.joint_index("r_leg_hpx")]
+    full, roll = _sole_miss(1.0)
+    assert full > 0.06 and abs(roll - hip_roll_limit) < 1e-3  # held level: the hip roll ends
+    light, _ = _sole_miss(0.01)                                  # at its limit, 6+ cm short
+    assert light < 0.4 * full
