@@ -3,30 +3,18 @@ swinging sole's orientation traded for its position."""
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import numpy as np
 import pinocchio as pin
-import yaml
+from atlas_poses import atlas_legs_bent
 
 from contactplan.control.qp import OnlinePoseOptimizer, PointTarget, Reference
 from contactplan.model.robot import RobotModel, quat_from_rpy
 from contactplan.spec.robot import RobotSpec
 from contactplan.spec.task import ControllerSpec, ControllerTasksSpec, TaskGainSpec
 
-ROOT = Path(__file__).resolve().parents[1]
-URDF = ROOT / "robots" / "atlas" / "atlas.urdf"
-
 
 def _robot() -> tuple[RobotModel, RobotSpec, np.ndarray]:
-    spec = RobotSpec.model_validate(yaml.safe_load((URDF.parent / "robot.yaml").read_text()))
-    robot = RobotModel(URDF, spec)
-    q0 = robot.neutral()
-    for side in ("l", "r"):
-        for joint, value in (("hpy", -0.4), ("kny", 0.8), ("aky", -0.4)):
-            q0[7 + robot.joint_index(f"{side}_leg_{joint}")] = value
-    robot.update(q0)
-    return robot, spec, q0
+    return atlas_legs_bent(-0.4, 0.8, -0.4)
 
 
 def _reference(robot: RobotModel, spec: RobotSpec, q0: np.ndarray,
@@ -68,11 +56,7 @@ def _sole_miss(orientation_weight: float, ticks: int = 1500) -> tuple[float, flo
     orientation task as a real seat holds it, the left foot planted) aims its right sole 40 cm
     outward on the floor with the sole level: how far from the target it settles, and its hip
     roll."""
-    robot, spec, q0 = _robot()
-    for side in ("l", "r"):
-        for joint, value in (("hpy", -1.5559), ("kny", 2.15), ("aky", -0.55)):
-            q0[7 + robot.joint_index(f"{side}_leg_{joint}")] = value
-    robot.update(q0)
+    robot, spec, q0 = atlas_legs_bent(-1.5559, 2.15, -0.55)  # the task's seated legs
     left, right = spec.feet["l_foot"].sole, spec.feet["r_foot"].sole
     target = robot.position(right) + np.array([0.05, -0.40, 0.0])
     seat = "pelvis_bottom"

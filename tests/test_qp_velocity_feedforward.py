@@ -2,18 +2,12 @@
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import numpy as np
-import yaml
+from atlas_poses import atlas_legs_bent
 
 from contactplan.control.qp import OnlinePoseOptimizer, PointTarget, Reference
-from contactplan.model.robot import RobotModel
-from contactplan.spec.robot import RobotSpec
 from contactplan.spec.task import ControllerSpec
 
-ROOT = Path(__file__).resolve().parents[1]
-URDF = ROOT / "robots" / "atlas" / "atlas.urdf"
 SPEED = 0.1  # m/s, forward
 TICKS = 1000  # 1 s at the default 1 kHz
 
@@ -21,13 +15,7 @@ TICKS = 1000  # 1 s at the default 1 kHz
 def _lag(feedforward: bool) -> float:
     """How far the QP model's right sole trails a target moving at SPEED after 1 s, the left
     foot a hard support."""
-    spec = RobotSpec.model_validate(yaml.safe_load((URDF.parent / "robot.yaml").read_text()))
-    robot = RobotModel(URDF, spec)
-    q0 = robot.neutral()
-    for side in ("l", "r"):
-        for joint, value in (("hpy", -0.4), ("kny", 0.8), ("aky", -0.4)):
-            q0[7 + robot.joint_index(f"{side}_leg_{joint}")] = value
-    robot.update(q0)
+    robot, spec, q0 = atlas_legs_bent(-0.4, 0.8, -0.4)
     left, right = spec.feet["l_foot"].sole, spec.feet["r_foot"].sole
     start = robot.position(right).copy()
     velocity = np.array([SPEED, 0.0, 0.0])
