@@ -33,6 +33,7 @@ SWING_SAMPLES = 24  # points checked along each arc (the landing itself included
 # tasks get Table I's foot weight), so the check does too
 ORIENTATION_SCALE = 1.0
 AT_LIMIT = 1e-3  # rad: a joint this close to a limit is reported as at it
+RETRY_MISS = 0.002  # m: an arc point missed by more is solved again from both ends' joints
 
 
 @dataclass(frozen=True)
@@ -124,8 +125,8 @@ def swing_reach(robot: RobotModel, motion: SwingMotion, start: ContactTarget | N
     """Follow `motion`'s arc from the frame's place at `q_start` (the pose the swing starts
     from: the support pose, or the phase's pose) to its place at `q_end` (the next phase's
     pose), moving only the limb's joints, and report the worst distance to the arc. Each arc
-    point is solved from the previous point's joints and from both ends' (the limb can
-    switch between two ways of reaching)."""
+    point is solved from the previous point's joints, and where that misses it, also from
+    both ends' (the limb can switch between two ways of reaching)."""
     limb_rows = np.array([robot.model.joints[j].idx_q for j in limb_joints(robot, end.frame)])
     # where the frame starts and where it lands, each in its own pose (the arc's ends)
     a = _Limb(robot, end.frame, q_start).placement(q_start[limb_rows]).copy()
@@ -141,8 +142,12 @@ def swing_reach(robot: RobotModel, motion: SwingMotion, start: ContactTarget | N
         target, _ = swing_path(a.translation, b.translation, normal_a, end.surface.normal,
                                motion.lift, motion.clearance, float(s), 1.0)
         rotation = slerp(a.rotation, b.rotation, float(s), 1.0) if planar else None
-        x = _closest(limb, target, rotation, [x, q_start[limb.rows], q_end[limb.rows]], scale)
+        x = _closest(limb, target, rotation, [x], scale)
         miss = float(np.linalg.norm(target - limb.placement(x).translation))
+        if miss > RETRY_MISS:  # the previous point's way may not be the best one here
+            x = _closest(limb, target, rotation, [x, q_start[limb.rows], q_end[limb.rows]],
+                         scale)
+            miss = float(np.linalg.norm(target - limb.placement(x).translation))
         if miss > worst.error:
             worst = SwingReach(motion.swing, end.frame, miss, float(s), limb.at_limit(x))
     return worst
