@@ -190,6 +190,11 @@ def _joints(k: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return q, dq, np.array(effort)
 
 
+SWING_TICKS = 1000
+SWING_ERROR = [0.03, 0.0, 0.04]  # m, model minus target while the foot swings
+LANDED_ERROR = [0.001, 0.0, 0.0]
+
+
 def write_synthetic_run(
     path: Path,
     *,
@@ -272,6 +277,16 @@ def write_synthetic_run(
             )
             if k % 10 == 0:
                 log.log("/contacts/truth", t, {"contacts": _contacts(k)})
+            if k % 10 == 5:  # the QP model's swing foot: 5 cm off while moving, 1 mm once down
+                moving = k < SWING_TICKS
+                target = [0.3, -0.5, 0.45]
+                log.log("/desired/points", t, {
+                    "model_base": {"position": position, "orientation": orientation},
+                    "points": [{"name": "r_foot_sole", "position": target,
+                                "velocity": [0.0, -0.1, 0.0] if moving else [0.0, 0.0, 0.0],
+                                "model_position": np.add(target, SWING_ERROR if moving
+                                                         else LANDED_ERROR),
+                                "support": not moving}]})
             if k % 20 == 0:
                 frames = [("world", "pelvis", position, orientation)]
                 for s, y in (("l", 0.1), ("r", -0.1)):
@@ -362,6 +377,16 @@ def test_pelvis_tracking_and_estimator_errors(summary: dict[str, Any]) -> None:
     assert overall["rms_m"] == approx(np.sqrt(mean_square).tolist())
     assert overall["rms_norm_m"] == approx(math.sqrt(mean_square.sum()))
     assert overall["max_norm_m"] == approx(0.05) and overall["max_time_s"] == approx(2.9)
+
+
+def test_point_tracking_splits_moving_from_supporting(summary: dict[str, Any]) -> None:
+    foot = summary["tracking"]["points_model_vs_target"]["r_foot_sole"]
+    moving, support = foot["moving"], foot["support"]
+    assert moving["samples"] == SWING_TICKS // 10
+    assert moving["max_norm_m"] == approx(0.05) and moving["rms_norm_m"] == approx(0.05)
+    assert moving["mean_m"] == approx(SWING_ERROR)
+    assert support["samples"] == (N_TICKS - SWING_TICKS) // 10
+    assert support["rms_norm_m"] == approx(0.001)
 
 
 def test_contact_timeline_merges_short_gaps_only(summary: dict[str, Any]) -> None:
@@ -502,6 +527,7 @@ def test_replay_table_answers_what_happened(
         "real-time factor 2.00",
         "10.0/10.0",
         "operator inputs  1",
+        "50.0/50.0",  # the swing foot's QP model, 5 cm from its target while moving
     ):
         assert needle in text, needle
 

@@ -123,6 +123,15 @@ def format_summary(summary: dict[str, Any]) -> str:
         f"{_mm(estimate['overall']):>13}"
     )
 
+    moving = {name: p["moving"] for name, p in tracking.get("points_model_vs_target", {}).items()
+              if p["moving"]["samples"]}
+    if moving:
+        lines += ["", f"  {'QP model vs target, while moving':<40}{'mm rms/max':>15}"
+                      f"{'max at':>8}"]
+        for name, stats in moving.items():
+            lines.append(f"  {_clip(name, 39):<40}{_mm(stats):>15}"
+                         f"{_s(stats['max_time_s']):>8}")
+
     contacts = summary["contacts"]
     lines += ["", f"  {'contact (link @ body)':<40}{'from':>8}{'to':>8}{'dur':>8}{'peak N':>9}"]
     for c in contacts[:MAX_CONTACT_ROWS]:

@@ -99,6 +99,9 @@ class RunData:
     run_summary: dict[str, Any] | None
     operator_inputs: list[tuple[float, Any]]
     malformed: Counter[str] = field(default_factory=Counter)
+    # frame -> (n, 4): the QP model's position minus the target (3), and 1 where the point
+    # was a hard support that tick (`/desired/points`); empty for logs without the topic
+    point_errors: dict[str, Series] = field(default_factory=dict)
     start_s: float | None = None  # log time of the first and last message read
     end_s: float | None = None
 
@@ -207,6 +210,7 @@ class _Accumulator:
     phase_events: list[PhaseEvent] = field(default_factory=list)
     run_summary: dict[str, Any] | None = None
     operator_inputs: list[tuple[float, Any]] = field(default_factory=list)
+    points: dict[str, _Vectors] = field(default_factory=dict)
 
     def truth(self, t: float, m: dict[str, Any]) -> None:
         if not (isinstance(m["position"], list) and isinstance(m["orientation"], list)):
@@ -249,6 +253,16 @@ class _Accumulator:
             raise ValueError("success")
         self.run_summary = dict(m)
 
+    def desired_points(self, t: float, m: dict[str, Any]) -> None:
+        for point in m["points"]:
+            model, target = point["model_position"], point["position"]
+            if not (isinstance(model, list) and isinstance(target, list)
+                    and len(model) == len(target) == 3):
+                raise ValueError("model_position, position")
+            error = [float(a) - float(b) for a, b in zip(model, target, strict=True)]
+            self.points.setdefault(str(point["name"]), _Vectors(4)).add(
+                t, error + [1.0 if point["support"] else 0.0])
+
     def operator(self, t: float, m: Any) -> None:
         self.operator_inputs.append((t, m))
 
@@ -257,6 +271,7 @@ class _Accumulator:
             "/truth/base": self.truth,
             "/estimate/base": self.estimate_msg,
             "/desired/base": self.desired,
+            "/desired/points": self.desired_points,
             "/joint_states": self.joint_states.add,
             "/joint_commands": self.joint_commands.add,
             "/sensors/foot_ft": self.foot_ft,
@@ -354,6 +369,7 @@ def load_run(path: str | Path) -> RunData:
         run_summary=acc.run_summary,
         operator_inputs=acc.operator_inputs,
         malformed=malformed,
+        point_errors={n: v.series(m, "/desired/points") for n, v in acc.points.items()},
         start_s=start,
         end_s=end,
     )

@@ -57,6 +57,7 @@ def summarize_run(run: RunData) -> dict[str, Any]:
         "tracking": {
             "desired_vs_truth": error_section(run.desired_position, run.truth_position, phases),
             "estimate_vs_truth": error_section(run.estimate_position, run.truth_position, phases),
+            "points_model_vs_target": point_tracking(run),
         },
         "joint_tracking": joint_tracking(run.joint_commands, run.joint_states),
         "torque": torque,
@@ -257,6 +258,19 @@ def error_section(other: Series, truth: Series, phases: list[dict[str, Any]]) ->
         for p, m in zip(phases, _phase_masks(t, phases), strict=True)
     ]
     return {"overall": error_stats(t, error), "per_phase": per_phase}
+
+
+def point_tracking(run: RunData) -> dict[str, Any]:
+    """Per tracked point (`/desired/points`): the QP model's position minus its target, while
+    it moves (`moving`: a swing, an approach; the lag of the QP itself) and while it is a hard
+    support (`support`). Only the controller's own model: the robot may be elsewhere."""
+    out = {}
+    for name, series in sorted(run.point_errors.items()):
+        support = series.v[:, 3] > 0.5
+        error = series.v[:, :3]
+        out[name] = {"moving": error_stats(series.t[~support], error[~support]),
+                     "support": error_stats(series.t[support], error[support])}
+    return out
 
 
 # --- joints ------------------------------------------------------------------------------------
