@@ -198,7 +198,7 @@ class Executor:
             hard = frozenset({c.frame for c in support} | self.reference.planted)
             theta_d, thetadot_d = self.qp.step(
                 reference, estimate.position, estimate.orientation, estimate.velocity,
-                sensors.imu_angular_velocity, set(hard),
+                sensors.imu_angular_velocity, hard,
                 self._touching(self.fsm.segment.phase))
             t2 = time.perf_counter()
             tau_d = self.statics.update(self.qp.q, support, reference.torques,

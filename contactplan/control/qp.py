@@ -12,6 +12,7 @@ model's base is overwritten by the estimate every tick.
 
 from __future__ import annotations
 
+from collections.abc import Set as AbstractSet
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -154,7 +155,7 @@ class OnlinePoseOptimizer:
     def step(self, reference: Reference, base_position: np.ndarray,
              base_orientation_xyzw: np.ndarray, base_velocity: np.ndarray,
              base_angular_velocity_local: np.ndarray,
-             support: set[str] = frozenset(),
+             support: AbstractSet[str] = frozenset(),
              touching: frozenset[Contact] = frozenset()) -> tuple[np.ndarray, np.ndarray]:
         """One tick: returns the desired joint positions and velocities (theta_d, thetadot_d).
 

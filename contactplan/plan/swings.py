@@ -127,11 +127,10 @@ def swing_reach(robot: RobotModel, motion: SwingMotion, start: ContactTarget | N
     pose), moving only the limb's joints, and report the worst distance to the arc. Each arc
     point is solved from the previous point's joints, and where that misses it, also from
     both ends' (the limb can switch between two ways of reaching)."""
-    limb_rows = np.array([robot.model.joints[j].idx_q for j in limb_joints(robot, end.frame)])
-    # where the frame starts and where it lands, each in its own pose (the arc's ends)
-    a = _Limb(robot, end.frame, q_start).placement(q_start[limb_rows]).copy()
-    b = _Limb(robot, end.frame, q_end).placement(q_end[limb_rows]).copy()
     limb = _Limb(robot, end.frame, q_start)  # the body stays where the swing starts
+    # the arc's ends: where the frame is in the start pose, and where it lands in its own
+    a = limb.placement(q_start[limb.rows]).copy()
+    b = _Limb(robot, end.frame, q_end).placement(q_end[limb.rows]).copy()
     normal_a = start.surface.normal if start is not None else np.array([0.0, 0.0, 1.0])
     planar = end.kind == "planar"
     # the swing's orientation weight is a share of the squared error's: its root scales it
