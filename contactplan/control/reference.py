@@ -373,9 +373,12 @@ class ReferenceGenerator:
             elif window is not None and isinstance(window.motion, ReleaseMotion):
                 shift = segment.shift_end if self.supports[segment.phase] is not None else 0.0
                 if t < shift:
-                    # the body moves onto its support pose and takes this contact along (no
-                    # kinematic hold); it carries what the balance needs, then hands over its
-                    # load in the last part of the shift
+                    # the body moves onto its support pose while this contact stays planted
+                    # (a hard task, as a foot before its swing): it hands over its load during
+                    # the shift and lifts only after it. Left free, the QP's model would rise
+                    # or slide on the other contacts while the real body, still resting on
+                    # this one, cannot follow (a hip leaving a seat)
+                    points[frame] = self._target(a, frame, kind)
                     support.append(name)
                     self.unload[name] = min(1.0, (1.0 - t / shift) / HANDOVER_SHARE)
                 elif t < window.start and shift == 0.0:
