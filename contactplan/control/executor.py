@@ -13,6 +13,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from contactplan.control.balance import LoadBalance
 from contactplan.control.estimator import BaseEstimate, PelvisEstimator
 from contactplan.control.fsm import Observation, PhaseEvent, PhaseStateMachine
 from contactplan.control.hardware import Hardware, SensorData
@@ -22,6 +23,7 @@ from contactplan.control.reference import (
     PlannedContact,
     PlannedPose,
     ReferenceGenerator,
+    Segment,
     looser_floor,
     segments,
 )
@@ -92,6 +94,9 @@ class Executor:
         self.reference.model_drift = lambda: self._model_drift(self._estimate)
         self._estimate: BaseEstimate | None = None
         self.statics = StaticTorques(RobotModel(robot.urdf_path, robot.spec), self.dt)
+        balance = task.controller.load_balance
+        self.balance = None if balance is None else LoadBalance(
+            balance, robot.mass * 9.81, self.dt)
         assert robot.spec is not None
         self.servo = Servo(robot, robot.spec.soft_touchdown_kf)
         self.inputs = inputs
@@ -118,7 +123,7 @@ class Executor:
         local = self.fsm.local_time(now)
         if self._reached == self.fsm.index or local < shift_end - self.dt:
             return
-        if error <= segment.transition.support_tolerance:
+        if error <= segment.transition.support_tolerance and self._swing_feet_unloaded(segment):
             self._reached = self.fsm.index  # on the support pose: let the motions run
         else:
             self.fsm.start = now - (shift_end - self.dt)  # hold the clock at the shift's end
@@ -195,6 +200,8 @@ class Executor:
             if self.inputs is not None:
                 self.inputs.apply(now, reference, self.robot)
             support = self._support(support_names, self.fsm.segment.phase)
+            if self.balance is not None:
+                reference.com = reference.com + self._balance_offset(support)
             hard = frozenset({c.frame for c in support} | self.reference.planted)
             theta_d, thetadot_d = self.qp.step(
                 reference, estimate.position, estimate.orientation, estimate.velocity,
@@ -271,6 +278,29 @@ class Executor:
                 for pose in ends for contact in pose.contacts.values()
                 for point in contact.points)
         return self._touching_cache[phase]
+
+    def _swing_feet_unloaded(self, segment: Segment) -> bool:
+        """With load balance on: every foot this transition swings carries less than
+        `lift_below` of the weight (measured), so lifting it drops nothing."""
+        if self.balance is None:
+            return True
+        forces = self.estimator.upward_forces()
+        limit = self.balance.spec.lift_below * self.balance.weight
+        return all(forces.get(w.motion.swing, 0.0) < limit for w in segment.windows
+                   if isinstance(w.motion, SwingMotion) and w.motion.swing in self.feet)
+
+    def _balance_offset(self, support: list) -> np.ndarray:
+        """The load balance's CoM target offset this tick, from the static torques' planned
+        force distribution over the supporting feet and the measured foot forces."""
+        assert self.balance is not None and self.robot.spec is not None
+        planned = {}
+        for contact in support:
+            if contact.kind == "planar" and contact.name in self.robot.spec.feet:
+                corners = self.robot.spec.feet[contact.name].corners
+                planned[contact.name] = float(sum(self.statics.forces[c][2] for c in corners
+                                                  if c in self.statics.forces))
+        return self.balance.update(planned, self.estimator.upward_forces(),
+                                   self.estimator.sole_positions())
 
     def _foot_frame(self, foot: str) -> str:
         assert self.robot.spec is not None

@@ -409,6 +409,23 @@ class AvoidanceSpec(Spec):
     )
 
 
+class LoadBalanceSpec(Spec):
+    """Feet's measured load split fed back on the CoM target (control/balance.py): while two
+    feet carry the body, the CoM and pelvis targets move until the centre of pressure of the
+    feet's measured vertical forces is the planned one; a swing waits until its foot is
+    unloaded for real."""
+
+    gain: Positive = Field(0.5, description="rate at which the centre-of-pressure error moves "
+                           "the targets [1/s]")
+    limit: Positive = Field(0.05, description="largest offset of the targets [m]")
+    min_load: Annotated[float, Field(ge=0.0, le=1.0)] = Field(
+        0.5, description="share of the weight the feet must carry for the split to count")
+    lift_below: Annotated[float, Field(ge=0.0, le=1.0)] = Field(
+        0.05, description="a foot lifts for its swing only once it carries less than this "
+        "share of the weight (the transition's clock waits at the end of its shift, up to the "
+        "transition's timeout)")
+
+
 class ControllerSpec(Spec):
     """Online controller settings."""
 
@@ -434,6 +451,10 @@ class ControllerSpec(Spec):
         "Eq. 6's PD alone lags a target moving at v by v / kp (7 cm at a 3 s seated swing's "
         "peak speed with Table I's kp = 4), so the foot comes down short of where it is aimed; "
         "false: Eq. 6 exactly. Supporting contacts never get it",
+    )
+    load_balance: LoadBalanceSpec | None = Field(
+        None, description="CoM target corrected by the feet's measured load split; null: off "
+        "(the paper's controller)"
     )
     base_feedback: Literal["tasks", "reset"] = Field(
         "tasks",
