@@ -131,6 +131,7 @@ class PelvisEstimator:
         self.reference: str | None = None  # chosen at the next update
         self.reference_position = q0[:3].copy()
         self._anchor = np.zeros(3)  # reference point in the sole frame (centre-of-pressure mode)
+        self._wrenches: dict[str, np.ndarray] = {}  # last foot wrenches, sole frame
         self._predict_next = False
         self._rotation = rotation_xyzw(q0[3:7])
 
@@ -150,6 +151,7 @@ class PelvisEstimator:
         pin.forwardKinematics(self._model, self._data, self._q_local)
         reference = self._choose_reference(rotation, sensors.foot_wrench)
         switched = reference != self.reference
+        self._wrenches = sensors.foot_wrench
 
         if reference == PELVIS:
             if switched:
@@ -192,6 +194,35 @@ class PelvisEstimator:
             if not self._base_is_joint:
                 point = self._base_rotation_t @ (point - self._base_offset)
             out[foot] = self.position + self._rotation @ point
+        return out
+
+    def sole_placements(self) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+        """World position and rotation of each foot's sole frame at the last update."""
+        out = {}
+        for foot, sole in zip(self.feet, self._sole_ids, strict=True):
+            placement = pin.updateFramePlacement(self._model, self._data, sole)
+            point, turn = placement.translation, placement.rotation
+            if not self._base_is_joint:
+                point = self._base_rotation_t @ (point - self._base_offset)
+                turn = self._base_rotation_t @ turn
+            out[foot] = (self.position + self._rotation @ point, self._rotation @ turn)
+        return out
+
+    def pressure_centres(self) -> dict[str, tuple[float, np.ndarray]]:
+        """Each loaded foot's upward force [N] and the world position of its centre of
+        pressure (from its force/torque sensor, kept inside the sole) at the last update."""
+        out = {}
+        forces = self.upward_forces()
+        placements = self.sole_placements()
+        for i, foot in enumerate(self.feet):
+            wrench = self._wrenches.get(foot)
+            if wrench is None or wrench[2] <= self._min_cop_force:
+                continue
+            low, high = self._sole_box[i]
+            cop = np.array([np.clip(-wrench[4] / wrench[2], low[0], high[0]),
+                            np.clip(wrench[3] / wrench[2], low[1], high[1]), 0.0])
+            position, turn = placements[foot]
+            out[foot] = (forces[foot], position + turn @ cop)
         return out
 
     def upward_forces(self) -> dict[str, float]:

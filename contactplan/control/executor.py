@@ -97,6 +97,7 @@ class Executor:
         balance = task.controller.load_balance
         self.balance = None if balance is None else LoadBalance(
             balance, robot.mass * 9.81, self.dt)
+        self._corner_offsets = self._sole_corner_offsets()
         assert robot.spec is not None
         self.servo = Servo(robot, robot.spec.soft_touchdown_kf)
         self.inputs = inputs
@@ -290,17 +291,37 @@ class Executor:
                    if isinstance(w.motion, SwingMotion) and w.motion.swing in self.feet)
 
     def _balance_offset(self, support: list) -> np.ndarray:
-        """The load balance's CoM target offset this tick, from the static torques' planned
-        force distribution over the supporting feet and the measured foot forces."""
+        """The load balance's CoM target offset this tick: the static torques' planned force
+        on each supporting foot's sole corners against the feet's measured forces and
+        centres of pressure, both placed with the estimated soles."""
         assert self.balance is not None and self.robot.spec is not None
+        soles = self.estimator.sole_placements()
         planned = {}
         for contact in support:
-            if contact.kind == "planar" and contact.name in self.robot.spec.feet:
-                corners = self.robot.spec.feet[contact.name].corners
-                planned[contact.name] = float(sum(self.statics.forces[c][2] for c in corners
-                                                  if c in self.statics.forces))
-        return self.balance.update(planned, self.estimator.upward_forces(),
-                                   self.estimator.sole_positions())
+            if contact.kind != "planar" or contact.name not in self._corner_offsets:
+                continue
+            offsets = self._corner_offsets[contact.name]
+            forces = np.array([self.statics.forces[c][2] if c in self.statics.forces else 0.0
+                               for c in offsets])
+            total = float(np.clip(forces, 0.0, None).sum())
+            if total <= 0.0:
+                continue
+            local = np.clip(forces, 0.0, None) @ np.array(list(offsets.values())) / total
+            position, turn = soles[contact.name]
+            planned[contact.name] = (total, position + turn @ local)
+        return self.balance.update(planned, self.estimator.pressure_centres())
+
+    def _sole_corner_offsets(self) -> dict[str, dict[str, np.ndarray]]:
+        """Each foot's sole corners in its sole frame (rigid: read once at the neutral)."""
+        assert self.robot.spec is not None
+        model = RobotModel(self.robot.urdf_path, self.robot.spec)
+        model.update(model.neutral())
+        out = {}
+        for name, foot in self.robot.spec.feet.items():
+            sole = model.placement(foot.sole)
+            out[name] = {c: sole.actInv(model.placement(c)).translation.copy()
+                         for c in foot.corners}
+        return out
 
     def _foot_frame(self, foot: str) -> str:
         assert self.robot.spec is not None

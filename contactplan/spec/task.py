@@ -410,10 +410,10 @@ class AvoidanceSpec(Spec):
 
 
 class LoadBalanceSpec(Spec):
-    """Feet's measured load split fed back on the CoM target (control/balance.py): while two
-    feet carry the body, the CoM and pelvis targets move until the centre of pressure of the
-    feet's measured vertical forces is the planned one; a swing waits until its foot is
-    unloaded for real."""
+    """The feet's measured centre of pressure fed back on the CoM target
+    (control/balance.py): while the feet carry the body, the CoM target moves until the
+    centre of pressure of their measured forces is the planned one; a swing waits until its
+    foot is unloaded for real."""
 
     gain: Positive = Field(0.5, description="rate at which the centre-of-pressure error moves "
                            "the targets [1/s]")
