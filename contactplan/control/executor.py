@@ -65,6 +65,9 @@ class ExecutionResult:
     tracking_errors: list[float] = field(default_factory=list)
 
 
+UNLOADED_DWELL = 0.2  # s a foot must stay unloaded before its swing lifts it (load balance)
+
+
 class Executor:
     """Runs a planned behaviour on a hardware interface."""
 
@@ -102,6 +105,7 @@ class Executor:
         self.servo = Servo(robot, robot.spec.soft_touchdown_kf)
         self.inputs = inputs
         self._reached = -1  # index of the segment whose support pose was reached
+        self._unloaded_for = 0.0  # s the swing feet have been unloaded (load balance on)
         self.feet = set(robot.spec.feet)
         self.observer = observer
         self.profile = profile
@@ -124,7 +128,10 @@ class Executor:
         local = self.fsm.local_time(now)
         if self._reached == self.fsm.index or local < shift_end - self.dt:
             return
-        if error <= segment.transition.support_tolerance and self._swing_feet_unloaded(segment):
+        unloaded = self._swing_feet_unloaded(segment)
+        self._unloaded_for = self._unloaded_for + self.dt if unloaded else 0.0
+        if error <= segment.transition.support_tolerance and (
+                self.balance is None or self._unloaded_for >= UNLOADED_DWELL):
             self._reached = self.fsm.index  # on the support pose: let the motions run
         else:
             self.fsm.start = now - (shift_end - self.dt)  # hold the clock at the shift's end
