@@ -1,6 +1,7 @@
 """The load balance's integral: the CoM target moves towards where the plan wants the feet's
 centre of pressure, by the error times the gain per second, bounded, and holds when the
-feet do not carry the body."""
+feet do not carry the body. (On the emulator, against the real centre of mass:
+tests/test_load_balance_emulator.py.)"""
 
 from __future__ import annotations
 
@@ -30,7 +31,9 @@ def test_the_target_moves_towards_the_planned_centre_of_pressure_and_stops_at_it
     assert offset == pytest.approx([0.0, -0.5 * 0.04 * 0.001, 0.0])  # to the right, no z
     for _ in range(999):
         offset = balance.update(planned, measured)
-    assert offset[1] == pytest.approx(-0.02)  # 1 s at 0.5/s of a 4 cm error
+    # the planned distribution is solved where the offset has moved the model: what is left
+    # of the error is 4 cm minus the offset, so it closes at 0.5/s
+    assert offset[1] == pytest.approx(-0.04 * (1.0 - np.exp(-0.5)), rel=1e-3)
     for _ in range(3000):
         offset = balance.update(planned, measured)
     assert np.linalg.norm(offset) == pytest.approx(0.03)  # bounded

@@ -46,8 +46,9 @@ class LoadBalance:
 
     def update(self, planned: PressureCentres, measured: PressureCentres) -> np.ndarray:
         """One tick. `planned`: each supporting foot's planned upward force and centre of
-        pressure; `measured`: the same from the sensors (feet that carry nothing may be
-        missing). Returns the target offset."""
+        pressure, solved at the QP's configuration (which the offset has moved);
+        `measured`: the same from the sensors (feet that carry nothing may be missing).
+        Returns the target offset."""
         have_feet = {k: v for k, v in measured.items() if k in planned}
         loaded = sum(max(force, 0.0) for force, _ in have_feet.values())
         want = centre_of_pressure(planned)
@@ -55,7 +56,9 @@ class LoadBalance:
         if want is None or have is None or loaded < self.spec.min_load * self.weight:
             self.error = np.zeros(2)
             return self.offset
-        self.error = want - have
+        # the planned distribution is solved at the QP's configuration, whose centre of mass
+        # already carries the offset: the plan's own centre of pressure is that minus it
+        self.error = want - self.offset[:2] - have
         moved = self.offset.copy()
         moved[:2] += self.spec.gain * self.error * self.dt
         size = float(np.linalg.norm(moved[:2]))
