@@ -300,8 +300,13 @@ class Executor:
     def _balance_offset(self, support: list) -> np.ndarray:
         """The load balance's CoM target offset this tick: the static torques' planned force
         on each supporting foot's sole corners against the feet's measured forces and
-        centres of pressure, both placed with the estimated soles."""
+        centres of pressure, both placed with the estimated soles; held while any other
+        contact supports the body."""
         assert self.balance is not None and self.robot.spec is not None
+        if any(contact.name not in self._corner_offsets for contact in support):
+            # a hand, chest or hip takes part of the load, and of its horizontal part: the
+            # feet's centre of pressure is then not under the centre of mass
+            return self.balance.update({}, {})
         soles = self.estimator.sole_placements()
         planned = {}
         for contact in support:

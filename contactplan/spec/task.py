@@ -411,7 +411,7 @@ class AvoidanceSpec(Spec):
 
 class LoadBalanceSpec(Spec):
     """The feet's measured centre of pressure fed back on the CoM target
-    (control/balance.py): while the feet carry the body, the CoM target moves until the
+    (control/balance.py): while the feet alone carry the body, the CoM target moves until the
     centre of pressure of their measured forces is the planned one; a swing waits until its
     foot is unloaded for real."""
 
