@@ -8,7 +8,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from contactplan.control.balance import LoadBalance, centre_of_pressure
+from contactplan.control.balance import LoadBalance, centre_of_pressure, planned_pressure_centres
 from contactplan.spec.task import LoadBalanceSpec
 
 LEFT, RIGHT = np.array([0.0, 0.1, 0.0]), np.array([0.0, -0.1, 0.0])
@@ -57,3 +57,18 @@ def test_the_offset_holds_while_the_feet_do_not_carry_the_body() -> None:
     assert balance.update({"l_foot": (200.0, LEFT), "r_foot": (200.0, RIGHT)},
                           {"l_foot": (300.0, LEFT), "r_foot": (50.0, RIGHT)}
                           ) == pytest.approx(held)
+
+
+def test_planned_centre_of_pressure_lies_between_the_loaded_corners_on_the_placed_sole(
+        ) -> None:
+    offsets = {"l_foot": {"fl": np.array([0.1, 0.05, 0.0]), "fr": np.array([0.1, -0.05, 0.0]),
+                          "bl": np.array([-0.1, 0.05, 0.0]), "br": np.array([-0.1, -0.05, 0.0])}}
+    forces = {"fl": np.array([0.0, 0.0, 300.0]), "fr": np.array([0.0, 0.0, 100.0]),
+              "bl": np.array([0.0, 0.0, -5.0])}  # a pull counts as nothing; br carries none
+    turn = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])  # sole yawed 90 deg
+    placed = planned_pressure_centres(["l_foot"], forces, offsets,
+                                      {"l_foot": (np.array([1.0, 2.0, 0.0]), turn)})
+    force, point = placed["l_foot"]
+    assert force == pytest.approx(400.0)
+    # in the sole frame (0.1, 0.025): the toe edge, a quarter of the way to the left corner
+    assert point == pytest.approx([1.0 - 0.025, 2.0 + 0.1, 0.0])

@@ -19,9 +19,44 @@ from collections.abc import Mapping
 
 import numpy as np
 
+from contactplan.model.robot import RobotModel
 from contactplan.spec.task import LoadBalanceSpec
 
 PressureCentres = Mapping[str, tuple[float, np.ndarray]]  # foot -> (upward force, world point)
+SolePlacements = Mapping[str, tuple[np.ndarray, np.ndarray]]  # foot -> (position, rotation)
+
+
+def sole_corner_offsets(robot: RobotModel) -> dict[str, dict[str, np.ndarray]]:
+    """Each foot's sole corners in its sole frame (rigid: read once, at the neutral)."""
+    assert robot.spec is not None
+    model = RobotModel(robot.urdf_path, robot.spec)  # own data: the caller's stays as it is
+    model.update(model.neutral())
+    out = {}
+    for name, foot in robot.spec.feet.items():
+        sole = model.placement(foot.sole)
+        out[name] = {c: sole.actInv(model.placement(c)).translation.copy()
+                     for c in foot.corners}
+    return out
+
+
+def planned_pressure_centres(feet: list[str], corner_forces: Mapping[str, np.ndarray],
+                             corner_offsets: Mapping[str, Mapping[str, np.ndarray]],
+                             soles: SolePlacements) -> PressureCentres:
+    """Each of `feet`'s planned upward force and centre of pressure (world): the planned
+    force on its sole corners (`corner_forces`, world vectors by corner frame), placed on
+    the sole where `soles` has it."""
+    out = {}
+    for foot in feet:
+        offsets = corner_offsets[foot]
+        up = np.clip([corner_forces[c][2] if c in corner_forces else 0.0 for c in offsets],
+                     0.0, None)
+        total = float(up.sum())
+        if total <= 0.0:
+            continue
+        local = up @ np.array(list(offsets.values())) / total
+        position, turn = soles[foot]
+        out[foot] = (total, position + turn @ local)
+    return out
 
 
 def centre_of_pressure(feet: PressureCentres) -> np.ndarray | None:

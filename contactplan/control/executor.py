@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from contactplan.control.balance import LoadBalance
+from contactplan.control.balance import LoadBalance, planned_pressure_centres, sole_corner_offsets
 from contactplan.control.estimator import BaseEstimate, PelvisEstimator
 from contactplan.control.fsm import Observation, PhaseEvent, PhaseStateMachine
 from contactplan.control.hardware import Hardware, SensorData
@@ -100,7 +100,7 @@ class Executor:
         balance = task.controller.load_balance
         self.balance = None if balance is None else LoadBalance(
             balance, robot.mass * 9.81, self.dt)
-        self._corner_offsets = self._sole_corner_offsets()
+        self._corner_offsets = {} if self.balance is None else sole_corner_offsets(robot)
         assert robot.spec is not None
         self.servo = Servo(robot, robot.spec.soft_touchdown_kf)
         self.inputs = inputs
@@ -299,41 +299,18 @@ class Executor:
 
     def _balance_offset(self, support: list) -> np.ndarray:
         """The load balance's CoM target offset this tick: the static torques' planned force
-        on each supporting foot's sole corners against the feet's measured forces and
+        on the supporting feet's sole corners against the feet's measured forces and
         centres of pressure, both placed with the estimated soles; held while any other
         contact supports the body."""
-        assert self.balance is not None and self.robot.spec is not None
+        assert self.balance is not None
         if any(contact.name not in self._corner_offsets for contact in support):
             # a hand, chest or hip takes part of the load, and of its horizontal part: the
             # feet's centre of pressure is then not under the centre of mass
             return self.balance.update({}, {})
-        soles = self.estimator.sole_placements()
-        planned = {}
-        for contact in support:
-            if contact.kind != "planar" or contact.name not in self._corner_offsets:
-                continue
-            offsets = self._corner_offsets[contact.name]
-            forces = np.array([self.statics.forces[c][2] if c in self.statics.forces else 0.0
-                               for c in offsets])
-            total = float(np.clip(forces, 0.0, None).sum())
-            if total <= 0.0:
-                continue
-            local = np.clip(forces, 0.0, None) @ np.array(list(offsets.values())) / total
-            position, turn = soles[contact.name]
-            planned[contact.name] = (total, position + turn @ local)
+        planned = planned_pressure_centres([c.name for c in support], self.statics.forces,
+                                           self._corner_offsets,
+                                           self.estimator.sole_placements())
         return self.balance.update(planned, self.estimator.pressure_centres())
-
-    def _sole_corner_offsets(self) -> dict[str, dict[str, np.ndarray]]:
-        """Each foot's sole corners in its sole frame (rigid: read once at the neutral)."""
-        assert self.robot.spec is not None
-        model = RobotModel(self.robot.urdf_path, self.robot.spec)
-        model.update(model.neutral())
-        out = {}
-        for name, foot in self.robot.spec.feet.items():
-            sole = model.placement(foot.sole)
-            out[name] = {c: sole.actInv(model.placement(c)).translation.copy()
-                         for c in foot.corners}
-        return out
 
     def _foot_frame(self, foot: str) -> str:
         assert self.robot.spec is not None
