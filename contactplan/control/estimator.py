@@ -188,13 +188,7 @@ class PelvisEstimator:
     def sole_positions(self) -> dict[str, np.ndarray]:
         """World position of each foot's sole frame at the last update: the estimated base,
         the IMU orientation and the measured joints (where the feet really are)."""
-        out = {}
-        for foot, sole in zip(self.feet, self._sole_ids, strict=True):
-            point = pin.updateFramePlacement(self._model, self._data, sole).translation
-            if not self._base_is_joint:
-                point = self._base_rotation_t @ (point - self._base_offset)
-            out[foot] = self.position + self._rotation @ point
-        return out
+        return {foot: position for foot, (position, _) in self.sole_placements().items()}
 
     def sole_placements(self) -> dict[str, tuple[np.ndarray, np.ndarray]]:
         """World position and rotation of each foot's sole frame at the last update."""
@@ -208,19 +202,18 @@ class PelvisEstimator:
             out[foot] = (self.position + self._rotation @ point, self._rotation @ turn)
         return out
 
-    def pressure_centres(self) -> dict[str, tuple[float, np.ndarray]]:
+    def pressure_centres(self, placements: dict[str, tuple[np.ndarray, np.ndarray]] | None
+                         = None) -> dict[str, tuple[float, np.ndarray]]:
         """Each loaded foot's upward force [N] and the world position of its centre of
-        pressure (from its force/torque sensor, kept inside the sole) at the last update."""
+        pressure (from its force/torque sensor, kept inside the sole) at the last update;
+        `placements`: `sole_placements()`, when the caller has them already."""
         out = {}
         forces = self.upward_forces()
-        placements = self.sole_placements()
+        placements = placements if placements is not None else self.sole_placements()
         for i, foot in enumerate(self.feet):
-            wrench = self._wrenches.get(foot)
-            if wrench is None or wrench[2] <= self._min_cop_force:
+            cop = self._sole_cop(i, self._wrenches.get(foot))
+            if cop is None:
                 continue
-            low, high = self._sole_box[i]
-            cop = np.array([np.clip(-wrench[4] / wrench[2], low[0], high[0]),
-                            np.clip(wrench[3] / wrench[2], low[1], high[1]), 0.0])
             position, turn = placements[foot]
             out[foot] = (forces[foot], position + turn @ cop)
         return out
@@ -272,11 +265,9 @@ class PelvisEstimator:
         point of it, and a rolling one keeps the point that touches.
         """
         sole = pin.updateFramePlacement(self._model, self._data, self._sole_ids[foot])
-        cop = self._anchor
-        if wrench is not None and wrench[2] > self._min_cop_force:
-            low, high = self._sole_box[foot]
-            cop = np.array([np.clip(-wrench[4] / wrench[2], low[0], high[0]),
-                            np.clip(wrench[3] / wrench[2], low[1], high[1]), 0.0])
+        cop = self._sole_cop(foot, wrench)
+        if cop is None:
+            cop = self._anchor
         if not switched:
             step = sole.rotation @ (cop - self._anchor)
             if not self._base_is_joint:
@@ -287,6 +278,15 @@ class PelvisEstimator:
         if self._base_is_joint:
             return point
         return self._base_rotation_t @ (point - self._base_offset)
+
+    def _sole_cop(self, foot: int, wrench: np.ndarray | None) -> np.ndarray | None:
+        """The foot's centre of pressure in its sole frame, kept inside the sole; None while
+        it carries too little for the sensor's torques to mean a place."""
+        if wrench is None or wrench[2] <= self._min_cop_force:
+            return None
+        low, high = self._sole_box[foot]
+        return np.array([np.clip(-wrench[4] / wrench[2], low[0], high[0]),
+                         np.clip(wrench[3] / wrench[2], low[1], high[1]), 0.0])
 
     def _corner_box(self, robot: RobotModel, foot: str) -> tuple[np.ndarray, np.ndarray]:
         """Bounds of the sole corners in the sole frame (the centre of pressure stays inside)."""

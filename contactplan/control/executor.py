@@ -307,10 +307,10 @@ class Executor:
             # a hand, chest or hip takes part of the load, and of its horizontal part: the
             # feet's centre of pressure is then not under the centre of mass
             return self.balance.update({}, {})
+        soles = self.estimator.sole_placements()  # once: both sides are placed with them
         planned = planned_pressure_centres([c.name for c in support], self.statics.forces,
-                                           self._corner_offsets,
-                                           self.estimator.sole_placements())
-        return self.balance.update(planned, self.estimator.pressure_centres())
+                                           self._corner_offsets, soles)
+        return self.balance.update(planned, self.estimator.pressure_centres(soles))
 
     def _foot_frame(self, foot: str) -> str:
         assert self.robot.spec is not None

@@ -416,10 +416,11 @@ class LoadBalanceSpec(Spec):
     foot is unloaded for real."""
 
     gain: Positive = Field(0.5, description="rate at which the centre-of-pressure error moves "
-                           "the targets [1/s]")
-    limit: Positive = Field(0.05, description="largest offset of the targets [m]")
+                           "the CoM target [1/s]")
+    limit: Positive = Field(0.05, description="largest offset of the CoM target [m]")
     min_load: Annotated[float, Field(ge=0.0, le=1.0)] = Field(
-        0.5, description="share of the weight the feet must carry for the split to count")
+        0.5, description="share of the weight the feet must carry for their centre of "
+        "pressure to count")
     lift_below: Annotated[float, Field(ge=0.0, le=1.0)] = Field(
         0.05, description="a foot lifts for its swing only once it carries less than this "
         "share of the weight (the transition's clock waits at the end of its shift, up to the "
@@ -453,8 +454,8 @@ class ControllerSpec(Spec):
         "false: Eq. 6 exactly. Supporting contacts never get it",
     )
     load_balance: LoadBalanceSpec | None = Field(
-        None, description="CoM target corrected by the feet's measured load split; null: off "
-        "(the paper's controller)"
+        None, description="CoM target corrected by the feet's measured centre of pressure; "
+        "null: off (the paper's controller)"
     )
     base_feedback: Literal["tasks", "reset"] = Field(
         "tasks",
