@@ -83,3 +83,38 @@ def test_a_lighter_sole_orientation_lets_a_seated_leg_reach_farther() -> None:
     assert full > 0.06 and abs(roll - hip_roll_limit) < 1e-3  # held level: the hip roll ends
     light, _ = _sole_miss(0.01)                                  # at its limit, 6+ cm short
     assert light < 0.4 * full
+
+
+def _pelvis_roll_towards_plan(target: str, seated: bool, planned_roll: float = 0.1,
+                              ticks: int = 500) -> float:
+    """The pelvis roll after `ticks` of a QP whose reference rolls the pelvis by
+    `planned_roll`, on an ideal robot (the IMU reads the model's own pelvis), both soles hard
+    and, when `seated`, the pelvis held at a point on it as on a seat."""
+    robot, spec, q0 = _robot()
+    soles = [spec.feet[f].sole for f in spec.feet]
+    points = {s: PointTarget(robot.position(s), rotation=robot.rotation(s),
+                             gains="foot_position") for s in soles}
+    support = set(soles)
+    if seated:
+        points["pelvis_bottom"] = PointTarget(robot.position("pelvis_bottom"))
+        support.add("pelvis_bottom")
+    reference = _reference(robot, spec, q0, points)
+    reference.pelvis_rotation = pin.rpy.rpyToMatrix(planned_roll, 0.0, 0.0)
+    tasks = ControllerTasksSpec(pelvis_orientation=TaskGainSpec(weight=500.0, kp=10.0, kd=0.0))
+    qp = OnlinePoseOptimizer(robot, ControllerSpec(tasks=tasks, pelvis_orientation_target=target))
+    qp.reset(q0)
+    for _ in range(ticks):
+        qp.step(reference, qp.q[:3], qp.q[3:7].copy(), np.zeros(3), np.zeros(3), support)
+    robot.update(qp.q)
+    return float(pin.rpy.matrixToRpy(robot.rotation(spec.base_link))[0])
+
+
+def test_the_plan_target_turns_a_standing_pelvis_to_the_planned_orientation() -> None:
+    planned = 0.1
+    # towards the plan, measured with the IMU: the pelvis reaches the planned roll (kp 10/s,
+    # 0.5 s), the legs turning under it
+    assert abs(_pelvis_roll_towards_plan("plan", seated=False) - planned) < 0.1 * planned
+    # towards the IMU (the default): nothing asks for the planned pelvis orientation
+    assert abs(_pelvis_roll_towards_plan("imu", seated=False)) < 0.1 * planned
+    # a support contact on the pelvis (a hip on a seat): the IMU's, as with the default
+    assert abs(_pelvis_roll_towards_plan("plan", seated=True)) < 0.1 * planned

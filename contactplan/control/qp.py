@@ -49,6 +49,7 @@ class Reference:
     torso_rotation: np.ndarray
     points: dict[str, PointTarget]  # URDF frame -> target
     torques: np.ndarray  # static joint torques tau_d (feed-forward)
+    pelvis_rotation: np.ndarray | None = None  # planned base orientation (None: not given)
 
 
 def _target(dt: float, gain: TaskGainSpec, x: np.ndarray, xd: np.ndarray, xdot: np.ndarray,
@@ -106,6 +107,8 @@ class OnlinePoseOptimizer:
             self.pelvis_rotation_task.configure("pelvis_orientation", "soft",
                                                 g.pelvis_orientation.weight)
         self.torso_frame = torso
+        self._base_joint = robot.model.frames[robot.model.getFrameId(self.base_frame)].parentJoint
+        self._base_frames: dict[str, bool] = {}  # frame -> is it on the base link
         self.point_tasks: dict[str, tuple[placo.PositionTask, placo.OrientationTask | None]] = {}
         # (name, priority, weight) last given to each point task's configure(): re-sending the
         # same values every tick is a no-op that costs a Boost.Python call and a string
@@ -121,6 +124,15 @@ class OnlinePoseOptimizer:
     def reset(self, q: np.ndarray) -> None:
         self.q = q.copy()
         self.qdot = np.zeros(self.robot.nv)
+
+    def _on_base(self, frame: str) -> bool:
+        """Whether `frame` moves with the base link (a contact there holds the pelvis)."""
+        found = self._base_frames.get(frame)
+        if found is None:
+            model = self.robot.model
+            found = model.frames[model.getFrameId(frame)].parentJoint == self._base_joint
+            self._base_frames[frame] = found
+        return found
 
     def _gains(self, name: str) -> TaskGainSpec:
         return getattr(self.spec.tasks, name)
@@ -218,10 +230,16 @@ class OnlinePoseOptimizer:
         rate = gain.kp * pin.log3(reference.torso_rotation @ r_measured.T) - gain.kd * omega
         self.torso_task.R_world_frame = pin.exp3(dt * rate) @ r_now
         if self.pelvis_rotation_task is not None:
-            # the model's pelvis turns towards the measured one (x: the model, x_d: the IMU)
             gain = g.pelvis_orientation
             r_model = robot.rotation(base_frame)
-            error = pin.log3(rotation_from_quat(base_orientation_xyzw) @ r_model.T)
+            r_imu = rotation_from_quat(base_orientation_xyzw)
+            if (self.spec.pelvis_orientation_target == "plan"
+                    and reference.pelvis_rotation is not None
+                    and not any(self._on_base(frame) for frame in support)):
+                # the real pelvis's error from the plan moves the model's (as for the torso)
+                error = pin.log3(reference.pelvis_rotation @ r_imu.T)
+            else:  # the model's pelvis turns towards the measured one
+                error = pin.log3(r_imu @ r_model.T)
             self.pelvis_rotation_task.R_world_frame = pin.exp3(dt * gain.kp * error) @ r_model
         # contact and swing points
         self._set_active(reference)

@@ -20,7 +20,7 @@ import pinocchio as pin
 from contactplan.control.anchoring import feet_only, foot_anchor_shift, normal_force_shares
 from contactplan.control.motions import blend, pivot, slerp, swing_path
 from contactplan.control.qp import PointTarget, Reference
-from contactplan.model.robot import RobotModel
+from contactplan.model.robot import RobotModel, rotation_from_quat
 from contactplan.spec.task import (
     MoveMotion,
     ReleaseMotion,
@@ -310,8 +310,9 @@ class ReferenceGenerator:
         pelvis, pelvis_rate = blend(a.q[:3], b.q[:3], local, duration)
         com, com_rate = blend(a.com, b.com, local, duration)
         torso = slerp(a.torso_rotation, b.torso_rotation, local, duration)
+        base = slerp(rotation_from_quat(a.q[3:7]), rotation_from_quat(b.q[3:7]), local, duration)
         torques, _ = blend(a.torques, b.torques, local, duration)
-        return joints, joint_rate, pelvis, pelvis_rate, com, com_rate, torso, torques
+        return joints, joint_rate, pelvis, pelvis_rate, com, com_rate, torso, base, torques
 
     def hold(self, k: int) -> tuple[Reference, list[str], set[str]]:
         pose = self.poses[k]
@@ -326,7 +327,8 @@ class ReferenceGenerator:
         else:  # the body where the feet really are (measured as the phase was entered)
             pelvis, com = pose.q[:3] + shift, pose.com + shift
         ref = Reference(pose.q[7:].copy(), z, pelvis, np.zeros(3), com, np.zeros(3),
-                        pose.torso_rotation, points, pose.torques.copy())
+                        pose.torso_rotation, points, pose.torques.copy(),
+                        rotation_from_quat(pose.q[3:7]))
         return ref, list(pose.contacts), set()
 
     def _target(self, pose: PlannedPose, frame: str, kind: str) -> PointTarget:
@@ -340,7 +342,7 @@ class ReferenceGenerator:
         a, b = self.poses[segment.phase], self.poses[segment.phase + 1]
         self.planted = set()
         self.unload = {}
-        joints, joint_rate, pelvis, pelvis_rate, com, com_rate, torso, torques = self._body(
+        joints, joint_rate, pelvis, pelvis_rate, com, com_rate, torso, base, torques = self._body(
             segment, t)
         shift, shift_rate = self._anchor(segment, t)
         pelvis, pelvis_rate = pelvis + shift, pelvis_rate + shift_rate
@@ -451,7 +453,7 @@ class ReferenceGenerator:
         self._shift(points, skip={a.contacts.get(n, b.contacts.get(n)).frame for n in swinging
                                   if n in a.contacts or n in b.contacts})
         ref = Reference(joints, joint_rate, pelvis, pelvis_rate, com, com_rate, torso, points,
-                        torques)
+                        torques, base)
         return ref, support, compliant
 
     def _anchor(self, segment: Segment, t: float) -> tuple[np.ndarray, np.ndarray]:

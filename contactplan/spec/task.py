@@ -358,10 +358,11 @@ class ControllerTasksSpec(Spec):
     )
     pelvis_orientation: TaskGainSpec = Field(
         TaskGainSpec(weight=0.0, kp=10.0, kd=0.0),
-        description="the QP model's pelvis orientation towards the IMU's (not in Table I; "
-        "weight 0: off). The model integrates its own floating base and nothing else ties "
-        "its orientation to the real one: a seated model rolls its pelvis to reach where the "
-        "real pelvis, on its seat, cannot, and the real foot then misses by centimetres",
+        description="the QP model's pelvis orientation towards the IMU's, or towards the "
+        "plan's (`controller.pelvis_orientation_target`; not in Table I; weight 0: off). The "
+        "model integrates its own floating base and nothing else ties its orientation to the "
+        "real one: a seated model rolls its pelvis to reach where the real pelvis, on its "
+        "seat, cannot, and the real foot then misses by centimetres",
     )
 
 
@@ -445,6 +446,16 @@ class ControllerSpec(Spec):
     )
     avoid_collisions: AvoidanceSpec | None = Field(
         None, description="online collision avoidance against the environment; null: off"
+    )
+    pelvis_orientation_target: Literal["imu", "plan"] = Field(
+        "imu",
+        description="what the `pelvis_orientation` task turns the model's pelvis towards. imu: "
+        "the measured orientation (the model follows the real pelvis; nothing tracks the "
+        "plan's pelvis orientation, so a standing body may stay tenths of a radian off it, "
+        "its legs and back making up the difference). plan: the planned orientation, the "
+        "error measured with the IMU (as the torso task does), whenever no support contact "
+        "is on the pelvis link; while one is (a hip on a seat, where the planned orientation "
+        "may be out of reach), the IMU's",
     )
     velocity_feedforward: bool = Field(
         False,
