@@ -1,14 +1,18 @@
-"""Two orientation weights of the online QP: the model's pelvis held to the IMU's, and a
-swinging sole's orientation traded for its position."""
+"""Orientation tasks of the online QP: the model's pelvis held to the IMU's or turned to the
+plan's, and a swinging sole's orientation traded for its position."""
 
 from __future__ import annotations
+
+from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
 from atlas_poses import atlas_legs_bent
 
 from contactplan.control.qp import OnlinePoseOptimizer, PointTarget, Reference
+from contactplan.control.reference import PlannedPose, ReferenceGenerator, Segment
 from contactplan.model.robot import RobotModel, quat_from_rpy
+from contactplan.spec.project import load_task
 from contactplan.spec.robot import RobotSpec
 from contactplan.spec.task import ControllerSpec, ControllerTasksSpec, TaskGainSpec
 
@@ -118,3 +122,36 @@ def test_the_plan_target_turns_a_standing_pelvis_to_the_planned_orientation() ->
     assert abs(_pelvis_roll_towards_plan("imu", seated=False)) < 0.1 * planned
     # a support contact on the pelvis (a hip on a seat): the IMU's, as with the default
     assert abs(_pelvis_roll_towards_plan("plan", seated=True)) < 0.1 * planned
+
+
+def test_the_reference_carries_the_planned_pelvis_orientation_only_when_it_is_tracked() -> None:
+    """The generator blends the planned pelvis orientation for the QP when the task tracks it
+    (`pelvis_orientation_target: plan` with a weight), and leaves it out otherwise."""
+    robot, spec, q0 = _robot()
+    rolled = q0.copy()
+    rolled[3:7] = quat_from_rpy((0.2, 0.0, 0.0))
+    poses = []
+    for name, q in (("a", q0), ("b", rolled)):
+        robot.update(q)
+        poses.append(PlannedPose(name, q.copy(), np.zeros(robot.nv - 6), {}, robot.com().copy(),
+                                 robot.rotation(spec.torso_link).copy(), {}))
+    task = load_task(Path(__file__).parent / "data" / "squat_task.yaml").task
+    segment = Segment("transition", 0, 2.0, [], [(0.0, "a"), (2.0, "b")])
+
+    def pelvis_rolls(target: str, weight: float) -> list[float | None]:
+        controller = task.controller.model_copy(update={
+            "pelvis_orientation_target": target,
+            "tasks": ControllerTasksSpec(pelvis_orientation=TaskGainSpec(weight=weight, kp=2.0,
+                                                                         kd=0.0))})
+        generator = ReferenceGenerator(robot, poses, [None, None],
+                                       task.model_copy(update={"controller": controller}))
+        found = [generator.transition(segment, t)[0].pelvis_rotation for t in (0.0, 1.0, 2.0)]
+        found.append(generator.hold(1)[0].pelvis_rotation)
+        return [None if r is None else float(pin.rpy.matrixToRpy(r)[0]) for r in found]
+
+    start, middle, end, held = pelvis_rolls("plan", 500.0)
+    assert start is not None and middle is not None and end is not None and held is not None
+    assert abs(start) < 1e-9 and abs(end - 0.2) < 1e-9 and abs(held - 0.2) < 1e-9
+    assert 0.0 < middle < 0.2  # blended on the way
+    assert pelvis_rolls("imu", 500.0) == [None] * 4  # the IMU target needs no plan
+    assert pelvis_rolls("plan", 0.0) == [None] * 4  # the task is off

@@ -282,6 +282,17 @@ class ReferenceGenerator:
         self._swing_drift: dict[tuple[int, str], tuple[np.ndarray, np.ndarray]] = {}
         self._lifted: set[tuple[int, str]] = set()  # swings whose foot has left its surface
         self._lift_start: dict[tuple[int, str], float] = {}  # sole height at lift-off
+        # the planned pelvis orientation, given to the QP only when it tracks it
+        controller = task.controller
+        self._pelvis_targets = (controller.pelvis_orientation_target == "plan"
+                                and controller.tasks.pelvis_orientation.weight > 0)
+        self._base_rotations: dict[int, np.ndarray] = {}  # id(pose) -> its pelvis rotation
+
+    def _base_rotation(self, pose: PlannedPose) -> np.ndarray:
+        found = self._base_rotations.get(id(pose))
+        if found is None:
+            found = self._base_rotations[id(pose)] = rotation_from_quat(pose.q[3:7])
+        return found
 
     def _keyframe_pose(self, segment: Segment, label: str) -> PlannedPose:
         if label == "a":
@@ -304,13 +315,18 @@ class ReferenceGenerator:
                         min(max(t - t0, 0.0), t1 - t0), t1 - t0)
         raise AssertionError("keyframes cover the segment")
 
-    def _body(self, segment: Segment, t: float) -> tuple[np.ndarray, ...]:
+    def _body(self, segment: Segment, t: float) -> tuple[
+            np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray,
+            np.ndarray | None, np.ndarray]:
+        """The blended joints, pelvis, CoM (each with its rate), torso rotation, pelvis rotation
+        (None unless the QP tracks it) and static torques at time t of the segment."""
         a, b, local, duration = self._interval(segment, t)
         joints, joint_rate = blend(a.q[7:], b.q[7:], local, duration)
         pelvis, pelvis_rate = blend(a.q[:3], b.q[:3], local, duration)
         com, com_rate = blend(a.com, b.com, local, duration)
         torso = slerp(a.torso_rotation, b.torso_rotation, local, duration)
-        base = slerp(rotation_from_quat(a.q[3:7]), rotation_from_quat(b.q[3:7]), local, duration)
+        base = (slerp(self._base_rotation(a), self._base_rotation(b), local, duration)
+                if self._pelvis_targets else None)
         torques, _ = blend(a.torques, b.torques, local, duration)
         return joints, joint_rate, pelvis, pelvis_rate, com, com_rate, torso, base, torques
 
@@ -328,7 +344,7 @@ class ReferenceGenerator:
             pelvis, com = pose.q[:3] + shift, pose.com + shift
         ref = Reference(pose.q[7:].copy(), z, pelvis, np.zeros(3), com, np.zeros(3),
                         pose.torso_rotation, points, pose.torques.copy(),
-                        rotation_from_quat(pose.q[3:7]))
+                        self._base_rotation(pose) if self._pelvis_targets else None)
         return ref, list(pose.contacts), set()
 
     def _target(self, pose: PlannedPose, frame: str, kind: str) -> PointTarget:
