@@ -186,6 +186,13 @@ def named_frames(figures: dict[str, Any]) -> list[Frame]:
     for s, side in (("l", 1.0), ("r", -1.0)):
         frames.append(Frame(f"{s}_torso_top", "utorso",
                             (tc[0], _r(tc[1] + side * 0.5 * ts[1]), _r(tc[2] + 0.5 * ts[2]))))
+    # rear top corners of the backpack box: the torso's highest points when it is bent
+    # forward (0.11 m above the shoulder tops at 0.8 rad), which a roof tube meets first
+    bc, bs = BACKPACK_BOX
+    for s, side in (("l", 1.0), ("r", -1.0)):
+        frames.append(Frame(f"{s}_torso_back_top", "utorso",
+                            (_r(bc[0] - 0.5 * bs[0]), _r(bc[1] + side * 0.5 * bs[1]),
+                             _r(bc[2] + 0.5 * bs[2]))))
     for s in ("l", "r"):
         sole = figures["sole_points"][f"{s}_foot"]
         xs, ys = (min(sole["x"]), max(sole["x"])), sorted(sole["y"])

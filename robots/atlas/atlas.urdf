@@ -1262,6 +1262,30 @@
     <parent link="utorso" />
     <child link="r_torso_top" />
   </joint>
+  <link name="l_torso_back_top">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0" />
+      <mass value="0.0001" />
+      <inertia ixx="1e-08" ixy="0" ixz="0" iyy="1e-08" iyz="0" izz="1e-08" />
+    </inertial>
+  </link>
+  <joint name="l_torso_back_top_fixed" type="fixed">
+    <origin xyz="-0.22 0.2 0.55" rpy="0 0 0" />
+    <parent link="utorso" />
+    <child link="l_torso_back_top" />
+  </joint>
+  <link name="r_torso_back_top">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0" />
+      <mass value="0.0001" />
+      <inertia ixx="1e-08" ixy="0" ixz="0" iyy="1e-08" iyz="0" izz="1e-08" />
+    </inertial>
+  </link>
+  <joint name="r_torso_back_top_fixed" type="fixed">
+    <origin xyz="-0.22 -0.2 0.55" rpy="0 0 0" />
+    <parent link="utorso" />
+    <child link="r_torso_back_top" />
+  </joint>
   <link name="l_foot_c_fl">
     <inertial>
       <origin xyz="0 0 0" rpy="0 0 0" />

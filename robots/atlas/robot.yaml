@@ -11,6 +11,8 @@ points:
   chest: chest                   # torso box front face, 0.34 m above utorso (chest plate)
   l_torso_top: l_torso_top       # torso box top edge, left side, mid way (shoulder top)
   r_torso_top: r_torso_top
+  l_torso_back_top: l_torso_back_top   # rear top corner of the backpack box, left side
+  r_torso_back_top: r_torso_back_top   # (the torso's highest point when bent forward)
   l_wrist: l_wrist               # underside of the forearm, 3 cm before the wrist joint
   r_wrist: r_wrist
   l_forearm: l_forearm           # underside of the forearm, mid way elbow-wrist
