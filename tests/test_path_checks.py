@@ -177,4 +177,4 @@ def test_prefetched_clearances_are_the_serial_ones_to_the_bit() -> None:
         pool.shutdown()
     assert parallel.clearances == expected
     assert len(set(expected.values())) > len(moves) // 2  # the moves differ
-    assert min(found for found, _ in expected.values()) < 0.0  # some collide
+    assert min(found.any for found, _ in expected.values()) < 0.0  # some collide

@@ -77,3 +77,74 @@ def test_a_move_as_clear_as_its_ends_gets_no_via_pose() -> None:
     entry = via_pose(ctx, descriptor, descriptor, q, q.copy(), held, "a>b")
     assert entry["blend_clearance"] == pytest.approx(ends)
     assert entry["pose"] is None and entry["poses"] == []
+
+
+def _arm_raise_near_an_obstacle(tmp_path: Path, offset: float):
+    """The standing pose of the squat task (with a 5 cm collision margin) and the same with
+    the right arm raised sideways, with an obstacle sphere `offset` beyond the hand's
+    half-way position (radially, from the shoulder): a planner context with it, a candidate,
+    and the two configurations."""
+    import dataclasses
+
+    from contactplan.spec.environment import EnvironmentSpec
+
+    text = (DATA / "squat_task.yaml").read_text()
+    text = text.replace("../../robots", str(DATA.parents[1] / "robots"))
+    text = text.replace("environment: flat_ground.yaml",
+                        f"environment: {DATA / 'flat_ground.yaml'}")
+    text = text.replace("      orientation: {utorso: 10.0, pelvis: 10.0}\n  - name: foot_on_step",
+                        "      orientation: {utorso: 10.0, pelvis: 10.0}\n"
+                        "      collision: {weight: 1.0e4, margin: 0.05}\n  - name: foot_on_step")
+    (tmp_path / "task.yaml").write_text(text)
+    loaded = load_task(tmp_path / "task.yaml")
+    plain = Context.from_task(loaded)
+    q = nominal_configurations(loaded, plain.robot)[0][0]
+    model = plain.robot.model
+    qb = q.copy()
+    for joint, value in (("r_arm_shz", 0.0), ("r_arm_shx", -0.3)):
+        qb[model.joints[model.getJointId(joint)].idx_q] = value
+    plain.robot.update(q)
+    shoulder = plain.robot.position("r_uarm")
+    plain.robot.update(blend(q, qb, 0.5))
+    out = plain.robot.position("r_hand") - shoulder
+    at = plain.robot.position("r_hand") + offset * out / np.linalg.norm(out)
+    env = loaded.environment.model_dump()
+    env["bodies"] = [*env["bodies"], {"name": "post", "shape": "sphere", "radius": 0.05,
+                                      "position": [float(x) for x in at], "obstacle": True}]
+    ctx = Context.from_task(dataclasses.replace(
+        loaded, environment=EnvironmentSpec.model_validate(env)))
+    descriptor = phase_candidates(loaded, ctx.env, 0, [q])[0]
+    return ctx, descriptor, q, qb
+
+
+@pytest.mark.parametrize(("offset", "collides"), [(0.26, True), (0.28, False)])
+def test_resting_near_a_body_does_not_excuse_grazing_an_obstacle(tmp_path: Path, offset: float,
+                                                                 collides: bool) -> None:
+    """A move's ends excuse closeness to what they are near (a chest leaving a bar starts on
+    it), but not to an obstacle they keep well clear of: the car egress planned a torso
+    leaving the bar under the roof rail, 1 mm from it half way, and the robot hit it. Here
+    both ends are 6 mm from a body (the sphere model's), 25 cm from an obstacle sphere, and
+    the raised arm passes 1 cm (3 cm) from it half way: a collision by half the collision
+    margin (2.5 cm), which the 6 mm of the ends would have excused."""
+    from contactplan.plan.paths import PathChecker
+    from contactplan.plan.via import blend_gap, pose_gap
+
+    ctx, descriptor, qa, qb = _arm_raise_near_an_obstacle(tmp_path, offset)
+    problem = build_problem(ctx, descriptor, {})
+    half = 0.5 * problem.costs.collision_margin
+    assert half == 0.025
+    ends = [pose_gap(ctx, problem, q) for q in (qa, qb)]
+    found = blend_gap(ctx, problem, qa, qb)
+    # the case: the ends are as near a body as the way is, and far from the obstacle
+    assert max(e.any for e in ends) <= found.any < half
+    assert min(e.obstacle for e in ends) > 2 * half
+    assert (found.obstacle < half) is collides
+    held = [c.name for c in problem.contacts]
+    entry = via_pose(ctx, descriptor, descriptor, qa, qb, held, "a>b")
+    assert entry["blend_obstacle_clearance"] == pytest.approx(found.obstacle)
+    assert bool(entry["poses"]) is collides
+    checker = PathChecker(ctx, {"a": descriptor, "b": descriptor}, {})
+    penalty = checker.penalty({"id": "a", "q": list(qa)}, {"id": "b", "q": list(qb)})
+    assert (penalty > 0.0) is collides
+    if collides:  # the missing clearance, squared and weighted (plan/paths.py)
+        assert penalty == pytest.approx(1e6 * (half - found.obstacle) ** 2)

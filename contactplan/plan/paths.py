@@ -26,7 +26,16 @@ from contactplan.plan import evaluate as _evaluate
 from contactplan.plan.candidates import CandidateDescriptor
 from contactplan.plan.evaluate import Context, build_problem
 from contactplan.plan.posture import PoseProblem
-from contactplan.plan.via import BLEND_SAMPLES, blend, blend_clearance, pose_clearance
+from contactplan.plan.via import (
+    BLEND_SAMPLES,
+    Gap,
+    blend,
+    blend_gap,
+    least,
+    pose_gap,
+    slack,
+    wanted_gap,
+)
 
 PATH_COLLISION_WEIGHT = 1e6  # per m^2 of clearance missing along a move (cf. w1 = 1e4)
 MAX_SEARCHES = 60  # best-sequence searches at most; the last one's sequence is used
@@ -49,27 +58,23 @@ def touching_problem(ctx: Context, a: CandidateDescriptor, b: CandidateDescripto
                                contacts=pa.contacts + pb.contacts)
 
 
-def smallest(values: Sequence[float]) -> float:
-    """The smallest of a blend's sample clearances, taken as `blend_clearance` takes it."""
-    worst = float("inf")
-    for value in values:
-        if value < worst:
-            worst = value
-    return worst
+def smallest(values: Sequence[Gap]) -> Gap:
+    """The smallest of a blend's sample clearances, per component, as `blend_gap` takes it."""
+    return least(list(values))
 
 
 _WORKER_PROBLEMS: dict[CandidateDescriptor, PoseProblem] = {}  # a worker's problems
 _WORKER_TOUCHING: dict[tuple[CandidateDescriptor, CandidateDescriptor], PoseProblem] = {}
 
 
-def _clearance_in_worker(sample: Sample) -> float:
+def _clearance_in_worker(sample: Sample) -> Gap:
     """Process-pool entry: one configuration's clearance, with the worker's models."""
     ctx = _evaluate._CONTEXT
     assert ctx is not None, "the pool initializer did not set the models"
     a, b, q = sample
     if (a, b) not in _WORKER_TOUCHING:
         _WORKER_TOUCHING[(a, b)] = touching_problem(ctx, a, b, _WORKER_PROBLEMS)
-    return pose_clearance(ctx, _WORKER_TOUCHING[(a, b)], q)
+    return pose_gap(ctx, _WORKER_TOUCHING[(a, b)], q)
 
 
 @dataclass
@@ -82,11 +87,11 @@ class PathChecker:
     pool: Executor | None = None  # measures the moves of a search in parallel (`prefetch`)
     workers: int = 1
     checked: dict[tuple[str, str], float] = field(default_factory=dict)
-    clearances: dict[tuple[str, str], tuple[float, float]] = field(default_factory=dict)
+    clearances: dict[tuple[str, str], tuple[Gap, Gap]] = field(default_factory=dict)
     searches: int = 0
     _problems: dict[str, PoseProblem] = field(default_factory=dict)
-    _first_leg: dict[str, float] = field(default_factory=dict)
-    _ends: dict[tuple[Any, ...], float] = field(default_factory=dict)  # `_end`, by `_end_key`
+    _first_leg: dict[str, Gap] = field(default_factory=dict)
+    _ends: dict[tuple[Any, ...], Gap] = field(default_factory=dict)  # `_end`, by `_end_key`
 
     def _problem(self, record_id: str) -> PoseProblem:
         if record_id not in self._problems:
@@ -98,18 +103,18 @@ class PathChecker:
         pa, pb = self._problem(a), self._problem(b)
         return dataclasses.replace(pb, candidate_id=f"{a}>{b}", contacts=pa.contacts + pb.contacts)
 
-    def _at(self, problem: PoseProblem, q: np.ndarray) -> float:
-        """Clearance of a pose as `blend_clearance` measures it along a move."""
-        return pose_clearance(self.ctx, problem, q)
+    def _at(self, problem: PoseProblem, q: np.ndarray) -> Gap:
+        """Clearance of a pose as `blend_gap` measures it along a move."""
+        return pose_gap(self.ctx, problem, q)
 
     @staticmethod
     def _end_key(problem: PoseProblem, record_id: str) -> tuple[Any, ...]:
         """What the clearance of a move's end depends on: the pose, and the contacts allowed
-        as (frame, kind, body) (`pose_clearance` asks nothing else of the problem), the same
+        as (frame, kind, body) (`pose_gap` asks nothing else of the problem), the same
         for every move between the same two phases."""
         return (record_id, *((c.frame, c.kind, c.surface.body) for c in problem.contacts))
 
-    def _end(self, problem: PoseProblem, record: dict[str, Any]) -> float:
+    def _end(self, problem: PoseProblem, record: dict[str, Any]) -> Gap:
         """`_at` of a move's end, kept: each pose ends many moves."""
         key = self._end_key(problem, record["id"])
         if key not in self._ends:
@@ -168,42 +173,42 @@ class PathChecker:
         for key, ends, leg, staged in plan:
             found = smallest([values[i] for i in leg])
             if staged:
-                found = min(self._first_leg[key[0]], found)
-            self.clearances[key] = (found, min(self._ends[ends[0]], self._ends[ends[1]]))
+                found = least([self._first_leg[key[0]], found])
+            self.clearances[key] = (found, least([self._ends[ends[0]], self._ends[ends[1]]]))
 
-    def clearance(self, a: dict[str, Any], b: dict[str, Any]) -> tuple[float, float]:
-        """Smallest sphere-model clearance along a -> (support of a) -> b, and the smaller
-        clearance of its two ends (what the move is judged against: a thigh resting on a
-        seat at both ends does not make the way between them collide)."""
+    def clearance(self, a: dict[str, Any], b: dict[str, Any]) -> tuple[Gap, Gap]:
+        """Smallest clearance along a -> (support of a) -> b, and the smaller clearance of
+        its two ends (what the move is judged against: a thigh resting on a seat at both ends
+        does not make the way between them collide), each a `Gap`."""
         key = (a["id"], b["id"])
         if key in self.clearances:
             return self.clearances[key]
         problem = self._touching(a["id"], b["id"])
         qa, qb = np.asarray(a["q"]), np.asarray(b["q"])
-        ends = min(self._end(problem, a), self._end(problem, b))
+        ends = least([self._end(problem, a), self._end(problem, b)])
         support = self.supports.get(a["id"])
         if support is not None and support["feasible"]:
             qs = np.asarray(support["q"])
             if a["id"] not in self._first_leg:
-                self._first_leg[a["id"]] = blend_clearance(
-                    self.ctx, self._touching(a["id"], a["id"]), qa, qs)[0]
-            found = min(self._first_leg[a["id"]],
-                        blend_clearance(self.ctx, problem, qs, qb)[0])
+                self._first_leg[a["id"]] = blend_gap(
+                    self.ctx, self._touching(a["id"], a["id"]), qa, qs)
+            found = least([self._first_leg[a["id"]], blend_gap(self.ctx, problem, qs, qb)])
         else:
-            found = blend_clearance(self.ctx, problem, qa, qb)[0]
+            found = blend_gap(self.ctx, problem, qa, qb)
         self.clearances[key] = (found, ends)
         return found, ends
 
     def penalty(self, a: dict[str, Any], b: dict[str, Any]) -> float:
         """PATH_COLLISION_WEIGHT x (missing clearance)^2. The clearance wanted is half the
         phase's collision margin (the via-pose threshold; none without a collision cost),
-        or the ends' own clearance if that is smaller."""
+        or the ends' own clearance if that is smaller, to any body and to obstacles each
+        (`plan/via.py::wanted_gap`)."""
         key = (a["id"], b["id"])
         if key not in self.checked:
             costs = self._problem(b["id"]).costs
-            wanted = 0.5 * costs.collision_margin if costs.collision_weight > 0 else 0.0
+            margin = costs.collision_margin if costs.collision_weight > 0 else 0.0
             found, ends = self.clearance(a, b)
-            missing = max(0.0, min(wanted, ends) - found)
+            missing = max(0.0, -slack(found, wanted_gap(margin, ends)))
             self.checked[key] = PATH_COLLISION_WEIGHT * missing**2
         return self.checked[key]
 
