@@ -406,3 +406,27 @@ def test_bad_inputs_are_rejected() -> None:
         feasible(np.zeros((6, 6)), np.zeros(6), boxes)
     with pytest.raises(ValueError, match="effort"):
         min_torque_ratio(np.zeros((6, 3)), np.zeros(6), np.zeros((1, 3)), [0.0], [0.0], boxes)
+
+
+@pytest.mark.parametrize(("d", "slack", "held"), [(0.001, 1.0, True), (0.001, 0.1, False),
+                                                  (0.2, 1.0, False)])
+def test_a_stance_infeasible_by_a_hair_is_balanced_within_the_slack(d, slack, held) -> None:
+    """A pose optimized with its forces on their bounds is balanced only to the solver's
+    tolerance: the exact LP calls it infeasible. Without friction, a CoM d beyond the support
+    edge misses equilibrium by exactly W d (see above): 0.49 N for 1 mm, within a 1 N slack
+    (then solved, in the boxes, with that residual), not within 0.1 N, and 98 N for 20 cm."""
+    mass, a = 50.0, 0.3
+    points, com = rectangle(a, 0.2), np.array([a + d, 0.0, 0.6])
+    g, b = wrench_map(points, com), weight_wrench(mass, com, com)
+    boxes = flat_boxes(4, mu=0.0)
+    exact = min_torque_ratio(g, b, leg_actuators(4), np.zeros(4), np.full(4, 1e3), boxes)
+    assert exact.status == "infeasible"
+    sol = min_torque_ratio(g, b, leg_actuators(4), np.zeros(4), np.full(4, 1e3), boxes,
+                           equilibrium_slack=slack)
+    assert sol.ok is held
+    assert sol.residual == pytest.approx(mass * GRAVITY * d, rel=1e-6)
+    assert_in_boxes(sol.forces, boxes)
+    if held:  # the load sits on the edge nearest the CoM, the far legs carry nothing
+        np.testing.assert_allclose(sol.forces[[0, 1], 2].sum(), mass * GRAVITY, rtol=1e-6)
+        np.testing.assert_allclose(sol.forces[[2, 3], 2], 0.0, atol=1e-6)
+        assert sol.ratio == pytest.approx(sol.forces[:, 2].max() / 1e3, rel=1e-6)

@@ -12,7 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from contactplan.model.robot import RobotModel
-from contactplan.plan.forces import min_torque_ratio
+from contactplan.plan.forces import BORDERLINE_SHARE, min_torque_ratio
 from contactplan.plan.posture import contact_errors
 from contactplan.plan.problem import ContactTarget
 from contactplan.plan.statics import force_boxes, statics_matrices
@@ -65,7 +65,8 @@ def pose_report(robot: RobotModel, contacts: list[ContactTarget], q: np.ndarray,
     """Contact errors, static equilibrium and joint-limit margins of q."""
     statics = statics_matrices(robot, q, contacts)
     solution = min_torque_ratio(statics.base_map, statics.base_gravity, statics.joint_map,
-                                statics.joint_gravity, robot.effort, force_boxes(contacts))
+                                statics.joint_gravity, robot.effort, force_boxes(contacts),
+                                equilibrium_slack=BORDERLINE_SHARE * equilibrium_tolerance)
     robot.update(q)
     errors = contact_errors(robot, contacts)
     reports = [ContactReport(c.name, c.surface.name, e)

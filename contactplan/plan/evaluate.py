@@ -19,7 +19,7 @@ from contactplan.model.environment import Environment
 from contactplan.model.exact_collision import Clearance, ExactCollision
 from contactplan.model.robot import RobotModel
 from contactplan.plan.candidates import CandidateDescriptor
-from contactplan.plan.forces import min_torque_ratio
+from contactplan.plan.forces import BORDERLINE_SHARE, min_torque_ratio
 from contactplan.plan.posture import (
     PostureOptimizer,
     PostureSettings,
@@ -118,7 +118,8 @@ def judge(ctx: Context, problem: PoseProblem, q: np.ndarray) -> dict[str, Any]:
     statics = statics_matrices(robot, q, problem.contacts)
     boxes = force_boxes(problem.contacts)
     solution = min_torque_ratio(statics.base_map, statics.base_gravity, statics.joint_map,
-                                statics.joint_gravity, robot.effort, boxes)
+                                statics.joint_gravity, robot.effort, boxes,
+                                equilibrium_slack=BORDERLINE_SHARE * tol.equilibrium_tolerance)
     robot.update(q)
     errors = contact_errors(robot, problem.contacts)
     below = np.maximum(robot.q_min - q[7:], 0.0)
@@ -134,7 +135,7 @@ def judge(ctx: Context, problem: PoseProblem, q: np.ndarray) -> dict[str, Any]:
                           "off its target (out of reach?)")
     if not solution.ok or solution.residual > tol.equilibrium_tolerance:
         violations.append(f"equilibrium: no force distribution within the boxes balances the "
-                          f"robot (residual {solution.residual:.1f} N, N m)")
+                          f"robot (residual {solution.residual:.2f} N, N m)")
     elif solution.ratio > 1.0:
         j = int(np.argmax(np.abs(solution.torques) / robot.effort))
         violations.append(f"torque: {robot.joint_names[j]} needs {abs(solution.torques[j]):.0f} "

@@ -30,6 +30,7 @@ from scipy.optimize import linprog
 from contactplan.plan import highs_lp
 
 __all__ = [
+    "BORDERLINE_SHARE",
     "ContactBoxes",
     "FeasibilityResult",
     "ForceSolution",
@@ -45,6 +46,11 @@ _FRAME_TOL = 1e-6
 # These LPs are small and dense: HiGHS presolve cost more than it saved (8 -> 5 ms measured
 # for 30 contacts and 30 joints), and the simplex handles them directly.
 _HIGHS_OPTIONS = {"presolve": False}
+# A stance the exact LP finds infeasible is taken as balanced when the closest distribution
+# misses equilibrium by at most this share of the accepted base residual
+# (`planner.equilibrium_tolerance`): a hair, left by the pose solver's tolerances, with room
+# to spare for an independent recomputation of the residual.
+BORDERLINE_SHARE = 0.1
 # Second pass keeps the worst ratio within this factor of the first pass's optimum.
 _RATIO_SLACK_REL = 1e-6
 _RATIO_SLACK_ABS = 1e-9
@@ -206,13 +212,19 @@ def _to_local(mat: FloatArray, frames: FloatArray) -> FloatArray:
     return np.einsum("kia,iba->kib", mat.reshape(rows, n, 3), frames).reshape(rows, 3 * n)
 
 
-def _project_to_world(local: FloatArray, problem: _LocalProblem) -> FloatArray:
-    """Clip local forces into their boxes exactly, then rotate to world, ``(n, 3)``."""
+def _clip_local(local: FloatArray, problem: _LocalProblem) -> FloatArray:
+    """Local forces clipped into their boxes exactly (stacked, ``(m,)``)."""
     boxes = problem.boxes
     lf = local.reshape(-1, 3).copy()
     lf[:, 0] = np.clip(lf[:, 0], boxes.f_min, boxes.f_max)
     limit = (boxes.mu * lf[:, 0])[:, None]
     lf[:, 1:] = np.clip(lf[:, 1:], -limit, limit)
+    return lf.reshape(-1)
+
+
+def _project_to_world(local: FloatArray, problem: _LocalProblem) -> FloatArray:
+    """Clip local forces into their boxes exactly, then rotate to world, ``(n, 3)``."""
+    lf = _clip_local(local, problem).reshape(-1, 3)
     return np.einsum("iba,ib->ia", problem.frames, lf)
 
 
@@ -233,6 +245,22 @@ def feasible(
     residual is at most ``tol * (1 + |g_base|_1)``.
     """
     problem = _local_problem(G, g_base, contacts)
+    local, message = _closest_local(problem)
+    if local is None:
+        return FeasibilityResult(
+            False, float("inf"), np.zeros((contacts.count, 3)), "error", message
+        )
+    forces = _project_to_world(local, problem)
+    residual = _residual(G, g_base, forces)
+    ok = residual <= tol * (1.0 + float(np.sum(np.abs(problem.b_eq))))
+    return FeasibilityResult(
+        ok, residual, forces, "optimal" if ok else "infeasible", message
+    )
+
+
+def _closest_local(problem: _LocalProblem) -> tuple[FloatArray | None, str]:
+    """Local forces in the boxes nearest equilibrium (least L1 slack on the six base rows),
+    and the solver's message; None when the LP fails."""
     m = problem.g_eq.shape[1]
     # Variables: l (m), s_plus (6), s_minus (6);  G_l l + s+ - s- = g_base.
     a_eq = np.hstack([problem.g_eq, np.eye(6), -np.eye(6)])
@@ -250,15 +278,8 @@ def feasible(
         options=_HIGHS_OPTIONS,
     )
     if res.status != 0 or res.x is None:
-        return FeasibilityResult(
-            False, float("inf"), np.zeros((contacts.count, 3)), "error", str(res.message)
-        )
-    forces = _project_to_world(res.x[:m], problem)
-    residual = _residual(G, g_base, forces)
-    ok = residual <= tol * (1.0 + float(np.sum(np.abs(problem.b_eq))))
-    return FeasibilityResult(
-        ok, residual, forces, "optimal" if ok else "infeasible", str(res.message)
-    )
+        return None, str(res.message)
+    return res.x[:m], str(res.message)
 
 
 def min_torque_ratio(
@@ -269,6 +290,7 @@ def min_torque_ratio(
     effort: ArrayLike,
     contacts: ContactBoxes,
     refine: bool = True,
+    equilibrium_slack: float = 0.0,
 ) -> ForceSolution:
     """Forces in the boxes balancing the base that minimise ``max_j |tau_j| / effort_j``.
 
@@ -278,6 +300,12 @@ def min_torque_ratio(
     minimises the local L1 force norm ``sum(f.n + |f.t1| + |f.t2|)``: no internal squeezing
     between contacts and no gratuitous friction, which is what a controller should be fed.
     ``effort`` may contain ``inf`` (an unlimited joint never sets the ratio).
+
+    A pose optimized with its forces at their floors is often balanced only to within the
+    solver's tolerances, and the exact LP then reports it infeasible by a hair. With
+    ``equilibrium_slack`` > 0, a stance whose closest distribution in the boxes misses
+    equilibrium by at most that residual (N and N m, summed) is solved for the wrench that
+    distribution does balance instead: status ``optimal``, the residual reported.
     """
     problem = _local_problem(G, g_base, contacts)
     m = problem.g_eq.shape[1]
@@ -311,11 +339,25 @@ def min_torque_ratio(
     bounds = problem.normal_bounds + [(0.0, None)]
     # linprog(c, A_ub, b_ub, A_eq, b_eq, bounds, method="highs", options=_HIGHS_OPTIONS),
     # without its per-call overhead (highs_lp.py)
-    res = highs_lp.solve(c, a_ub, b_ub, a_eq, problem.b_eq, bounds,
+    b_eq = problem.b_eq
+    res = highs_lp.solve(c, a_ub, b_ub, a_eq, b_eq, bounds,
                          presolve=_HIGHS_OPTIONS["presolve"])
     if res.status == 2:
-        diag = feasible(G, g_base, contacts)
-        return _solution(diag.forces, G, g_base, a_tau, g_j, eff, "infeasible", str(res.message))
+        closest, _ = _closest_local(problem)
+        if closest is None:
+            return _solution(np.zeros((contacts.count, 3)), G, g_base, a_tau, g_j, eff,
+                             "infeasible", str(res.message))
+        forces = _project_to_world(closest, problem)
+        if _residual(G, g_base, forces) > equilibrium_slack:
+            return _solution(forces, G, g_base, a_tau, g_j, eff, "infeasible",
+                             str(res.message))
+        # infeasible by less than the slack: balance what the closest distribution balances
+        b_eq = problem.g_eq @ _clip_local(closest, problem)
+        res = highs_lp.solve(c, a_ub, b_ub, a_eq, b_eq, bounds,
+                             presolve=_HIGHS_OPTIONS["presolve"])
+        if res.status != 0 or res.x is None:
+            return _solution(forces, G, g_base, a_tau, g_j, eff, "infeasible",
+                             str(res.message))
     if res.status != 0 or res.x is None:
         return ForceSolution(
             np.zeros((contacts.count, 3)),
@@ -329,7 +371,7 @@ def min_torque_ratio(
     message = str(res.message)
     if refine:
         t_cap = res.x[-1] * (1.0 + _RATIO_SLACK_REL) + _RATIO_SLACK_ABS
-        refined = _min_l1(problem, a_ub, b_ub, a_eq, t_cap)
+        refined = _min_l1(problem, a_ub, b_ub, a_eq, b_eq, t_cap)
         if refined is not None:
             local = refined
         else:
@@ -339,7 +381,8 @@ def min_torque_ratio(
 
 
 def _min_l1(
-    problem: _LocalProblem, a_ub: FloatArray, b_ub: FloatArray, a_eq: FloatArray, t_cap: float
+    problem: _LocalProblem, a_ub: FloatArray, b_ub: FloatArray, a_eq: FloatArray,
+    b_eq: FloatArray, t_cap: float
 ) -> FloatArray | None:
     """Second pass: least local L1 force norm with the worst ratio capped at ``t_cap``."""
     m = problem.g_eq.shape[1]
@@ -364,7 +407,7 @@ def _min_l1(
     c[0:m:3] = 1.0
     c[m + 1 :] = 1.0
     bounds = problem.normal_bounds + [(0.0, t_cap)] + [(0.0, None)] * (2 * n)
-    res = highs_lp.solve(c, a_ub2, b_ub2, a_eq2, problem.b_eq, bounds,
+    res = highs_lp.solve(c, a_ub2, b_ub2, a_eq2, b_eq, bounds,
                          presolve=_HIGHS_OPTIONS["presolve"])
     return res.x[:m] if res.status == 0 and res.x is not None else None
 
