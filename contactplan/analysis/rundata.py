@@ -102,6 +102,9 @@ class RunData:
     # frame -> (n, 4): the QP model's position minus the target (3), and 1 where the point
     # was a hard support that tick (`/desired/points`); empty for logs without the topic
     point_errors: dict[str, Series] = field(default_factory=dict)
+    # frame -> (n, 3): its world position by `/tf` (the emulator's links: ground truth),
+    # each message's tree resolved to the world; empty for logs without the topic
+    frame_positions: dict[str, Series] = field(default_factory=dict)
     start_s: float | None = None  # log time of the first and last message read
     end_s: float | None = None
 
@@ -211,6 +214,7 @@ class _Accumulator:
     run_summary: dict[str, Any] | None = None
     operator_inputs: list[tuple[float, Any]] = field(default_factory=list)
     points: dict[str, _Vectors] = field(default_factory=dict)
+    frames: dict[str, _Vectors] = field(default_factory=dict)
 
     def truth(self, t: float, m: dict[str, Any]) -> None:
         if not (isinstance(m["position"], list) and isinstance(m["orientation"], list)):
@@ -266,6 +270,10 @@ class _Accumulator:
     def operator(self, t: float, m: Any) -> None:
         self.operator_inputs.append((t, m))
 
+    def tf(self, t: float, m: dict[str, Any]) -> None:
+        for name, position in world_positions(m["transforms"]).items():
+            self.frames.setdefault(name, _Vectors(3)).add(t, position)
+
     def handlers(self) -> dict[str, Callable[[float, Any], None]]:
         return {
             "/truth/base": self.truth,
@@ -279,7 +287,55 @@ class _Accumulator:
             "/phase": self.phase,
             "/run/summary": self.summary,
             OPERATOR_TOPIC: self.operator,
+            "/tf": self.tf,
         }
+
+
+def world_positions(transforms: list[dict[str, Any]]) -> dict[str, list[float]]:
+    """World position of every child frame of one `foxglove.FrameTransforms` message, each
+    chain of parents resolved (a frame whose chain does not reach `world` is left out). A
+    run's `/tf` gives every link in the world frame: those are read as they are."""
+    out: dict[str, list[float]] = {}
+    edges: dict[str, dict[str, Any]] = {}
+    for tr in transforms:
+        child = str(tr["child_frame_id"])
+        if tr["parent_frame_id"] == "world":
+            a = tr["translation"]
+            out[child] = [float(a["x"]), float(a["y"]), float(a["z"])]
+        edges[child] = tr
+    if len(out) == len(edges):
+        return out
+    poses: dict[str, tuple[np.ndarray, np.ndarray]] = {"world": (np.zeros(3), np.eye(3))}
+
+    def pose(name: str, depth: int = 0) -> tuple[np.ndarray, np.ndarray] | None:
+        if name in poses:
+            return poses[name]
+        if name not in edges or depth > len(edges):  # unknown parent, or a cycle
+            return None
+        tr = edges[name]
+        above = pose(str(tr["parent_frame_id"]), depth + 1)
+        if above is None:
+            return None
+        a, b = tr["translation"], tr["rotation"]
+        translation = np.array([a["x"], a["y"], a["z"]], dtype=float)
+        turn = _matrix(np.array([b["x"], b["y"], b["z"], b["w"]], dtype=float))
+        poses[name] = (above[0] + above[1] @ translation, above[1] @ turn)
+        return poses[name]
+
+    for name in edges:
+        if name not in out and (found := pose(name)) is not None:
+            out[name] = found[0].tolist()
+    return out
+
+
+def _matrix(q: np.ndarray) -> np.ndarray:
+    """Rotation matrix of a quaternion (x, y, z, w), normalised."""
+    x, y, z, w = q / np.linalg.norm(q)
+    return np.array([
+        [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+        [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+        [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
+    ])
 
 
 # --- identification and loading ----------------------------------------------------------------
@@ -370,6 +426,7 @@ def load_run(path: str | Path) -> RunData:
         operator_inputs=acc.operator_inputs,
         malformed=malformed,
         point_errors={n: v.series(m, "/desired/points") for n, v in acc.points.items()},
+        frame_positions={n: v.series(m, "/tf") for n, v in acc.frames.items()},
         start_s=start,
         end_s=end,
     )

@@ -12,6 +12,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 from collections.abc import Iterable
@@ -29,6 +30,7 @@ from contactplan.analysis.rundata import (
     effort_limits,
     load_run,
 )
+from contactplan.analysis.slides import Slide, foot_slides
 
 CONTACT_MERGE_GAP_S = 0.05
 MAX_OPERATOR_FINDINGS = 10
@@ -44,6 +46,7 @@ def summarize_run(run: RunData) -> dict[str, Any]:
     phases = phase_timeline(run.phase_events, run.end_s, run.start_s)
     rs = run.run_summary
     torque = torque_summary(run)
+    slides = foot_slides(run)
     summary: dict[str, Any] = {
         "file": str(run.path),
         "success": bool(rs["success"]) if rs else False,
@@ -62,7 +65,8 @@ def summarize_run(run: RunData) -> dict[str, Any]:
         "joint_tracking": joint_tracking(run.joint_commands, run.joint_states),
         "torque": torque,
         "operator_inputs": [{"time_s": t, "input": m} for t, m in run.operator_inputs],
-        "findings": findings(run, phases, torque),
+        "foot_slides": [dataclasses.asdict(slide) for slide in slides],
+        "findings": findings(run, phases, torque, slides),
     }
     return clean(summary)
 
@@ -382,9 +386,15 @@ def _first_nonfinite(name: str, t: np.ndarray, values: np.ndarray) -> tuple[floa
     return None
 
 
-def findings(run: RunData, phases: list[dict[str, Any]], torque: dict[str, Any]) -> list[dict]:
-    """Time-ordered events a user looks at first: aborts, divergence, torque limits, the end."""
+def findings(run: RunData, phases: list[dict[str, Any]], torque: dict[str, Any],
+             slides: list[Slide] | None = None) -> list[dict]:
+    """Time-ordered events a user looks at first: aborts, divergence, torque limits, loaded
+    feet sliding, the end."""
     found: list[tuple[float, str]] = []
+    for slide in slides or []:
+        found.append((slide.first_s, (
+            f"{slide.foot} slides while loaded (>= {slide.min_force:.0f} N since "
+            f"{slide.start_s:.3f} s): {100 * slide.distance:.1f} cm by {slide.end_s:.3f} s")))
     for p in phases:
         if p["result"] == "abort":
             found.append((p["end_s"], f"phase '{p['phase']}' aborted: {p['reason'] or '?'}"))
