@@ -10,7 +10,7 @@ import pytest
 from contactplan.control.reference import VIA, segments
 from contactplan.plan.candidates import nominal_configurations, phase_candidates
 from contactplan.plan.evaluate import Context, build_problem, evaluate
-from contactplan.plan.via import blend, pose_clearance, via_pose
+from contactplan.plan.via import blend, pose_gap, via_pose
 from contactplan.spec.project import load_task
 
 DATA = Path(__file__).parent / "data"
@@ -72,7 +72,7 @@ def test_a_move_as_clear_as_its_ends_gets_no_via_pose() -> None:
     q = np.asarray(evaluate(ctx, descriptor)["q"])
     problem = build_problem(ctx, descriptor, {})
     held = [c.name for c in problem.contacts]
-    ends = pose_clearance(ctx, problem, q)
+    ends = pose_gap(ctx, problem, q).any
     assert ends < 0.5 * problem.costs.collision_margin  # the case the rule is about
     entry = via_pose(ctx, descriptor, descriptor, q, q.copy(), held, "a>b")
     assert entry["blend_clearance"] == pytest.approx(ends)
@@ -127,7 +127,7 @@ def test_resting_near_a_body_does_not_excuse_grazing_an_obstacle(tmp_path: Path,
     the raised arm passes 1 cm (3 cm) from it half way: a collision by half the collision
     margin (2.5 cm), which the 6 mm of the ends would have excused."""
     from contactplan.plan.paths import PathChecker
-    from contactplan.plan.via import blend_gap, pose_gap
+    from contactplan.plan.via import blend_gap
 
     ctx, descriptor, qa, qb = _arm_raise_near_an_obstacle(tmp_path, offset)
     problem = build_problem(ctx, descriptor, {})

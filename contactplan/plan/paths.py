@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from collections.abc import Callable, Sequence
+from collections.abc import Callable
 from concurrent.futures import Executor
 from dataclasses import dataclass, field
 from typing import Any
@@ -56,11 +56,6 @@ def touching_problem(ctx: Context, a: CandidateDescriptor, b: CandidateDescripto
     pa, pb = problems[a], problems[b]
     return dataclasses.replace(pb, candidate_id=f"{pa.candidate_id}>{pb.candidate_id}",
                                contacts=pa.contacts + pb.contacts)
-
-
-def smallest(values: Sequence[Gap]) -> Gap:
-    """The smallest of a blend's sample clearances, per component, as `blend_gap` takes it."""
-    return least(list(values))
 
 
 _WORKER_PROBLEMS: dict[CandidateDescriptor, PoseProblem] = {}  # a worker's problems
@@ -167,11 +162,11 @@ class PathChecker:
         chunk = max(1, math.ceil(len(samples) / (4 * max(self.workers, 1))))
         values = list(self.pool.map(_clearance_in_worker, samples, chunksize=chunk))
         for a_id, rows in first.items():
-            self._first_leg[a_id] = smallest([values[i] for i in rows])
+            self._first_leg[a_id] = least([values[i] for i in rows])
         for end, row in end_rows.items():
             self._ends[end] = values[row]
         for key, ends, leg, staged in plan:
-            found = smallest([values[i] for i in leg])
+            found = least([values[i] for i in leg])
             if staged:
                 found = least([self._first_leg[key[0]], found])
             self.clearances[key] = (found, least([self._ends[ends[0]], self._ends[ends[1]]]))

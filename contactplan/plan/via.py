@@ -78,21 +78,6 @@ def pose_gap(ctx: Context, problem: Any, q: np.ndarray) -> Gap:
     return Gap(min(ctx.optimizer.worst_penetration(problem)[0], obstacle), obstacle)
 
 
-def pose_clearance(ctx: Context, problem: Any, q: np.ndarray) -> float:
-    """Clearance of a pose to any body, as `blend_clearance` measures each of its samples:
-    the sphere model's, or the exact distance to an obstacle where that is smaller."""
-    return pose_gap(ctx, problem, q).any
-
-
-def blend_clearance(ctx: Context, problem: Any, qa: np.ndarray, qb: np.ndarray
-                    ) -> tuple[float, str | None]:
-    """Smallest distance to the environment along the straight blend (sampled): the sphere
-    model's (`worst_penetration`), or the exact distance to an obstacle where that is smaller
-    (a roof tube between the spheres of a torso's edge)."""
-    worst, pair, _ = blend_gaps(ctx, problem, qa, qb)
-    return worst.any, pair
-
-
 def blend_gap(ctx: Context, problem: Any, qa: np.ndarray, qb: np.ndarray) -> Gap:
     """Both clearances of the straight blend (sampled), as `pose_gap` takes them."""
     return blend_gaps(ctx, problem, qa, qb)[0]
@@ -118,25 +103,20 @@ def blend_gaps(ctx: Context, problem: Any, qa: np.ndarray, qb: np.ndarray
     return Gap(worst, to_obstacle), pair, exact
 
 
-def path_gap(ctx: Context, problem: Any, path: list[np.ndarray]) -> Gap:
-    """`blend_gap` of the blends joining the configurations of `path` in turn."""
-    return least([blend_gap(ctx, problem, qa, qb)
-                  for qa, qb in zip(path, path[1:], strict=False)])
-
-
-def exact_path_clearance(ctx: Context, problem: Any, path: list[np.ndarray]) -> Clearance:
-    """Smallest exact clearance (`model/exact_collision.py`) along the blends joining the
-    configurations of `path` in turn, its inner points included, the ends not (each end is a
-    judged pose): what the sphere model approximates, measured on the same samples."""
-    worst = Clearance(float("inf"), None, None)
-    for k, (qa, qb) in enumerate(zip(path, path[1:], strict=False)):
-        shares = (0.0, *BLEND_SAMPLES) if k > 0 else BLEND_SAMPLES
-        for s in shares:
-            ctx.robot.update(blend(qa, qb, s))
-            found = ctx.exact_clearance(problem)
-            if found.distance < worst.distance:
-                worst = found
-    return worst
+def path_clearances(ctx: Context, problem: Any, path: list[np.ndarray]
+                    ) -> tuple[Gap, Clearance]:
+    """Along the blends joining the configurations of `path` in turn (the way the executor
+    goes through via poses): their `Gap`, and the smallest exact clearance
+    (`model/exact_collision.py`) to any body, the inner points included, the ends not (each
+    end is a judged pose): what the sphere model approximates, on the same samples."""
+    legs = [blend_gaps(ctx, problem, qa, qb) for qa, qb in zip(path, path[1:], strict=False)]
+    worst = min((exact for _, _, exact in legs), key=lambda c: c.distance)
+    for q in path[1:-1]:
+        ctx.robot.update(q)
+        found = ctx.exact_clearance(problem)
+        if found.distance < worst.distance:
+            worst = found
+    return least([gap for gap, _, _ in legs]), worst
 
 
 def via_pose(ctx: Context, keep: CandidateDescriptor, other: CandidateDescriptor,
@@ -175,15 +155,12 @@ def via_pose(ctx: Context, keep: CandidateDescriptor, other: CandidateDescriptor
                        wanted, REFINE_DEPTH, label)
     entry["pose"] = next(r for at, r in found if at == 0.5)
     entry["poses"] = [{"at": at, "pose": r} for at, r in found]
-    for _, r in found:
-        r.pop("_clearance", None)
-    vias = [np.asarray(r["q"]) for _, r in sorted(found, key=lambda x: x[0]) if r["feasible"]]
-    if vias:
-        entry["via_clearance"] = path_gap(ctx, clearance_problem, [qa, *vias, qb]).any
     # the way the executor goes: through the feasible via poses, in order (the straight
     # blend's exact clearance stands when there are none)
+    vias = [np.asarray(r["q"]) for _, r in sorted(found, key=lambda x: x[0]) if r["feasible"]]
     if vias:
-        exact = exact_path_clearance(ctx, clearance_problem, [qa, *vias, qb])
+        through, exact = path_clearances(ctx, clearance_problem, [qa, *vias, qb])
+        entry["via_clearance"] = through.any
         entry["exact_clearance"], entry["exact_pair"] = exact.distance, exact.pair
     return entry
 
@@ -234,7 +211,6 @@ def _refine(ctx: Context, problem: Any, clearance_problem: Any, qa: np.ndarray, 
     before, first = half(qa, q_mid, first, s0, at)
     after, second = half(q_mid, qb, second, at, s1)
     path = min(first, second)
-    record["_clearance"] = path
     if path < straight + MIN_GAIN:
         record["feasible"] = False
         record["violations"] = record["violations"] + [
