@@ -21,6 +21,7 @@ from typing import Any
 
 import numpy as np
 
+from contactplan.analysis.balance import Overhang, balance_section
 from contactplan.analysis.rundata import (
     Joints,
     PhaseEvent,
@@ -47,6 +48,7 @@ def summarize_run(run: RunData) -> dict[str, Any]:
     rs = run.run_summary
     torque = torque_summary(run)
     slides = foot_slides(run)
+    balance, overhangs = balance_section(run, phases)
     summary: dict[str, Any] = {
         "file": str(run.path),
         "success": bool(rs["success"]) if rs else False,
@@ -66,7 +68,8 @@ def summarize_run(run: RunData) -> dict[str, Any]:
         "torque": torque,
         "operator_inputs": [{"time_s": t, "input": m} for t, m in run.operator_inputs],
         "foot_slides": [dataclasses.asdict(slide) for slide in slides],
-        "findings": findings(run, phases, torque, slides),
+        "balance": balance,
+        "findings": findings(run, phases, torque, slides, overhangs),
     }
     return clean(summary)
 
@@ -387,10 +390,17 @@ def _first_nonfinite(name: str, t: np.ndarray, values: np.ndarray) -> tuple[floa
 
 
 def findings(run: RunData, phases: list[dict[str, Any]], torque: dict[str, Any],
-             slides: list[Slide] | None = None) -> list[dict]:
+             slides: list[Slide] | None = None,
+             overhangs: list[Overhang] | None = None) -> list[dict]:
     """Time-ordered events a user looks at first: aborts, divergence, torque limits, loaded
-    feet sliding, the end."""
+    feet sliding, the centre of mass leaving the feet, the end."""
     found: list[tuple[float, str]] = []
+    for o in overhangs or []:
+        dx, dy = o.direction
+        found.append((o.start_s, (
+            f"centre of mass leaves the support of {' and '.join(o.feet)} (the feet alone "
+            f"carry the body): {100 * o.distance:.1f} cm outside at worst, at "
+            f"{o.worst_s:.3f} s, towards world ({dx:+.2f}, {dy:+.2f})")))
     for slide in slides or []:
         found.append((slide.first_s, (
             f"{slide.foot} slides while loaded (>= {slide.min_force:.0f} N since "
