@@ -12,9 +12,10 @@
 # From stand_up_inside on, obstacles are kept 5 cm away (collision margin) instead of 1 cm:
 # the executed body deviates from the plan by a few centimetres and the cab roof is low.
 # Ours, not the paper's: a lean_forward phase between its phases 1 and 2, a duck_under_rail
-# phase half way through its phase 3 (the move right along the bar), and the final
-# stand keeps the right foot where it is (the left one lands beside it), so the robot never
-# stands on one foot with its chest on the bar.
+# phase half way through its phase 3 (the move right along the bar), a lean_out phase before
+# the final stand (chest off the bar, crouched, the torso rolled out of the door under the
+# roof rail), and the final stand keeps the right foot where it is (the left one lands beside
+# it), so the robot never stands on one foot with its chest on the bar.
 #
 # World frame (environments/polaris_ranger.yaml): x forward, y left, z up; the robot sits
 # facing +x and leaves to its right (-y).
@@ -170,21 +171,59 @@ phases:
     costs:
       orientation: {utorso: 100.0, pelvis: 100.0, l_foot: 5.0, r_foot: 5.0}   # square, not rolled
       collision: {weight: 1.0e4, margin: 0.05}
+  - name: lean_out            # ours: chest off the bar, still crouched under the roof rail
+    # Standing, the roof rail (y -0.32, bottom z 1.88) is at shoulder height: the upper torso
+    # has to be outboard of it while the centre of mass stays over feet only 20 cm apart.
+    # Rolled out by the back (back_bkx) and the hips, the torso gets there with the load
+    # shared between the feet; an upright torso gets there only with 97 % of the weight on
+    # the outer foot, which tipped out of the door as the chest let go (docs, session 14).
+    # The torso's inner top corners go outboard of the rail while still below it, so the
+    # rise that follows passes beside the rail, not under it.
+    contacts:
+      - {point: l_foot, surface: platform.top, kind: planar, yaw: 0.0, at: [-0.03, 0.22],
+         force_min: 180.0}     # per sole corner: each foot carries at least 42 % of the weight
+      - point: r_foot
+        kind: planar
+        surface: platform.top
+        anchor: r_foot_toe
+        yaw: -0.15
+        force_min: 180.0
+        region: {name: platform_toe_area, samples: 40, skip: 1}
+    nominal:
+      - like: left_foot_out
+        base: {position: [0.12, -0.45, 1.12], rpy: [0.0, 0.3, 0.0]}
+        joints: {back_bkx: 0.4,
+                 # forearms folded in front of the chest: arms hanging from a rolled torso
+                 # swing the inner hand through the dashboard on the way
+                 l_arm_shz: 0.0, l_arm_shx: -1.3, l_arm_ely: 2.5, l_arm_elx: 2.0,
+                 r_arm_shz: 0.0, r_arm_shx: 1.3, r_arm_ely: 2.5, r_arm_elx: -2.0}
+    costs:
+      orientation: {pelvis: 10.0, l_foot: 5.0, r_foot: 5.0}   # the torso may roll
+      keep_out:
+        - {point: l_torso_top, axis: y, max: -0.40, weight: 1.0e4}        # outboard of the
+        - {point: l_torso_back_top, axis: y, max: -0.40, weight: 1.0e4}   # rail (y -0.32)
+        - {point: l_torso_back_top, axis: z, max: 1.82, weight: 1.0e4}    # and below it
+      collision: {weight: 1.0e4, margin: 0.05}
   - name: stand_up
     contacts:
-      - {point: l_foot, surface: platform.top, kind: planar, yaw: 0.0, at: [-0.03, 0.22]}
+      - {point: l_foot, surface: platform.top, kind: planar, yaw: 0.0, at: [-0.03, 0.22],
+         force_min: 180.0}
       - point: r_foot        # stays where it landed in phase 1: the feet are side by side
         kind: planar
         surface: platform.top
         anchor: r_foot_toe
         yaw: -0.15
+        force_min: 180.0
         region: {name: platform_toe_area, samples: 40, skip: 1}
     nominal:
-      - base: {position: [0.18, -0.55, 1.3]}
+      - base: {position: [0.18, -0.45, 1.3]}
         joints: {l_leg_hpy: -0.3, r_leg_hpy: -0.3, l_leg_kny: 0.6, r_leg_kny: 0.6,
-                 l_leg_aky: -0.3, r_leg_aky: -0.3}
+                 l_leg_aky: -0.3, r_leg_aky: -0.3,
+                 back_bkx: 0.35,   # the torso rolled out beside the rail, the pelvis level
+                 l_arm_shz: 0.0, l_arm_shx: -1.3, l_arm_ely: 2.5, l_arm_elx: 2.0,
+                 r_arm_shz: 0.0, r_arm_shx: 1.3, r_arm_ely: 2.5, r_arm_elx: -2.0}
     costs:
-      orientation: {utorso: 10.0, pelvis: 10.0, l_foot: 5.0, r_foot: 5.0}
+      orientation: {pelvis: 10.0, l_foot: 5.0, r_foot: 5.0}   # the torso may roll
       collision: {weight: 1.0e4, margin: 0.05}
 transitions:
   - from: sit
@@ -226,9 +265,14 @@ transitions:
       - {move: pose, duration: 2.0}
     done_when: {force_above: {l_foot: 100.0}, tracking_error_below: 0.15}
   - from: left_foot_out
-    to: stand_up
-    motions:                                   # chest off the bar, stand up on both feet
+    to: lean_out
+    motions:                                   # chest off the bar, torso out under the rail
       - {release: chest, retreat: 0.05, duration: 1.5}
+      - {move: pose, duration: 4.0}
+    done_when: {force_above: {l_foot: 300.0, r_foot: 300.0}, tracking_error_below: 0.15}
+  - from: lean_out
+    to: stand_up
+    motions:                                   # stand up on both feet beside the rail
       - {move: pose, duration: 5.0}
     done_when: {force_above: {l_foot: 300.0, r_foot: 300.0}}
 controller:
