@@ -29,7 +29,13 @@ import pinocchio as pin
 from scipy.optimize import minimize
 
 from contactplan.model.collision_spheres import sphere_jacobians, sphere_positions
-from contactplan.plan.posture import AXES, GRAVITY, PostureOptimizer, contact_errors
+from contactplan.plan.posture import (
+    AXES,
+    GRAVITY,
+    PostureOptimizer,
+    contact_errors,
+    joint_limit_intrusion,
+)
 from contactplan.plan.posture import pose_cost_terms as _pose_cost_terms
 from contactplan.plan.problem import PoseProblem
 
@@ -187,6 +193,9 @@ class SlsqpBaseline:
                 grad_v += 2 * hinge.weight * min(value - hinge.min, 0.0) * row
             if hinge.max is not None:
                 grad_v -= 2 * hinge.weight * min(hinge.max - value, 0.0) * row
+        if costs.joint_margin_weight > 0:  # d(intrusion)/dq = -1 where it is active
+            intrusion = joint_limit_intrusion(robot, point.q, costs.joint_margin)
+            grad_v[6:] -= 2 * costs.joint_margin_weight * intrusion
         if opt.spheres is not None and costs.collision_weight > 0:
             distance, normal, rows = opt._collisions(problem, costs.collision_margin)
             if len(rows):

@@ -602,6 +602,13 @@ class PostureOptimizer:
                     soft(blocks.on_dq(row), np.array([p - hinge.min]), hinge.weight)
                 if above:
                     soft(blocks.on_dq(-row), np.array([hinge.max - p]), hinge.weight)
+        # joints near their limits: the same hinge on the distance to each limit
+        intrusion = joint_limit_intrusion(robot, q, costs.joint_margin)
+        active = np.flatnonzero(intrusion)
+        if costs.joint_margin_weight > 0 and len(active):
+            rows = np.zeros((len(active), robot.nv))
+            rows[np.arange(len(active)), 6 + active] = 1.0
+            soft(blocks.on_dq(rows), -intrusion[active], costs.joint_margin_weight)
         # collision: hinge on the signed distance of robot spheres to the environment
         if self.spheres is not None and costs.collision_weight > 0:
             placements = joint_placements(robot, self.spheres)  # for centres and Jacobians
@@ -852,6 +859,18 @@ class PostureOptimizer:
                              time.perf_counter() - started, failures, history)
 
 
+def joint_limit_intrusion(robot: RobotModel, q: np.ndarray, margin: float) -> np.ndarray:
+    """Per actuated joint: how far it is inside `margin` of its lower limit (positive) or its
+    upper limit (negative), zero elsewhere: the step that takes it back out of the margin."""
+    if margin <= 0:
+        return np.zeros(robot.nv - 6)
+    lower = robot.model.lowerPositionLimit[7:]
+    upper = robot.model.upperPositionLimit[7:]
+    joints = q[7:]
+    return (np.maximum(lower + margin - joints, 0.0)
+            - np.maximum(joints - (upper - margin), 0.0))
+
+
 def pose_cost_terms(optimizer: PostureOptimizer, problem: PoseProblem, q: np.ndarray,
                     forces: np.ndarray) -> dict[str, float]:
     """The pose cost C_p at (q, f), term by term (the sum is the node cost of the graph)."""
@@ -878,6 +897,9 @@ def pose_cost_terms(optimizer: PostureOptimizer, problem: PoseProblem, q: np.nda
         if h.max is not None:
             hinge += h.weight * min(h.max - value, 0.0) ** 2
     terms["keep_out"] = hinge
+    if costs.joint_margin_weight > 0:
+        intrusion = joint_limit_intrusion(robot, q, costs.joint_margin)
+        terms["joint_limit_margin"] = costs.joint_margin_weight * float(intrusion @ intrusion)
     if optimizer.spheres is not None and costs.collision_weight > 0:
         deficit, _, _ = optimizer._collisions(problem, costs.collision_margin)
         terms["collision"] = costs.collision_weight * float(np.sum(deficit**2))

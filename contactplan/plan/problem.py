@@ -52,6 +52,8 @@ class CostWeights:
     keep_out: list[HingeCostSpec] = field(default_factory=list)  # points as URDF frames
     collision_weight: float = 0.0
     collision_margin: float = 0.01
+    joint_margin: float = 0.0  # [rad] distance from a joint limit where the hinge starts
+    joint_margin_weight: float = 0.0
 
 
 @dataclass
@@ -85,6 +87,8 @@ def resolve_costs(robot: RobotModel, costs: CostsSpec, factors: dict[str, float]
         keep_out=keep_out,
         collision_weight=collision.weight if collision else 0.0,
         collision_margin=collision.margin if collision else 0.0,
+        joint_margin=costs.joint_limit_margin.margin if costs.joint_limit_margin else 0.0,
+        joint_margin_weight=costs.joint_limit_margin.weight if costs.joint_limit_margin else 0.0,
     )
 
 

@@ -150,6 +150,16 @@ class CollisionCostSpec(Spec):
     margin: NonNegative = Field(0.01, description="distance below which the cost starts [m]")
 
 
+class JointLimitMarginSpec(Spec):
+    """Hinge on joint angles near their limits: a pose with a joint on its limit leaves the
+    controller no authority along it, and the real joint, pressed on its stop, carries load
+    the plan gives the motor."""
+
+    margin: Positive = Field(description="distance from each limit where the cost starts "
+                             "[rad, or m for prismatic joints]")
+    weight: NonNegative = Field(100.0, description="weight of the squared intrusion")
+
+
 class CostsSpec(Spec):
     """Pose cost C_p: shape, geometry and force terms with their weights."""
 
@@ -166,6 +176,10 @@ class CostsSpec(Spec):
     )
     collision: CollisionCostSpec | None = Field(
         CollisionCostSpec(), description="robot-environment collision cost; null: none"
+    )
+    joint_limit_margin: JointLimitMarginSpec | None = Field(
+        None, description="hinge cost on every actuated joint within `margin` of a limit; "
+        "null: none (the limits stay hard constraints either way)"
     )
 
 
