@@ -22,10 +22,9 @@ from dataclasses import dataclass
 
 import numpy as np
 import pinocchio as pin
-import yaml
 from scipy.spatial import ConvexHull, QhullError
 
-from contactplan.analysis.rundata import RunData, is_urdf
+from contactplan.analysis.rundata import RunData, foot_specs, is_urdf
 from contactplan.analysis.slides import LOAD_SHARE, G
 
 OTHER_CONTACT_SHARE = 0.02  # of the weight: another link pressing more is part of the support
@@ -60,23 +59,6 @@ class BalanceTrack:
     com: np.ndarray
     margin: np.ndarray
     feet: list[tuple[str, ...]]
-
-
-def foot_specs(run: RunData) -> dict[str, tuple[str, list[str]]]:
-    """Each foot's link and sole corner frames, from the robot file the run attached."""
-    for attachment in reversed(run.attachments):
-        if not attachment.name.endswith((".yaml", ".yml")):
-            continue
-        try:
-            spec = yaml.safe_load(attachment.data)
-        except yaml.YAMLError:
-            continue
-        feet = spec.get("feet") if isinstance(spec, dict) else None
-        if isinstance(feet, dict):
-            return {str(name): (str(foot.get("link", name)),
-                                [str(c) for c in foot.get("corners", [])])
-                    for name, foot in feet.items() if isinstance(foot, dict)}
-    return {}
 
 
 def mass_model(run: RunData) -> pin.Model | None:

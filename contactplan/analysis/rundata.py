@@ -20,6 +20,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import yaml
 
 from contactplan.log import (
     LOG_FORMAT,
@@ -433,6 +434,23 @@ def load_run(path: str | Path) -> RunData:
 
 
 # --- robot data carried by the log -------------------------------------------------------------
+
+
+def foot_specs(run: RunData) -> dict[str, tuple[str, list[str]]]:
+    """Each foot's link and sole corner frames, from the robot file the run attached."""
+    for attachment in reversed(run.attachments):
+        if not attachment.name.endswith((".yaml", ".yml")):
+            continue
+        try:
+            spec = yaml.safe_load(attachment.data)
+        except yaml.YAMLError:
+            continue
+        feet = spec.get("feet") if isinstance(spec, dict) else None
+        if isinstance(feet, dict):
+            return {str(name): (str(foot.get("link", name)),
+                                [str(c) for c in foot.get("corners", [])])
+                    for name, foot in feet.items() if isinstance(foot, dict)}
+    return {}
 
 
 def _limits_from_json(raw: str, names: Iterable[str]) -> dict[str, float]:

@@ -17,9 +17,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-import yaml
 
-from contactplan.analysis.rundata import RunData
+from contactplan.analysis.rundata import RunData, foot_specs
 
 LOAD_SHARE = 0.05  # of the robot's weight: a foot carrying less is not standing on anything
 MIN_LOAD = 50.0  # [N] the same when the log does not give the robot's mass
@@ -44,18 +43,7 @@ class Slide:
 def sole_corners(run: RunData) -> dict[str, list[str]]:
     """Each foot's sole corner frames, from the robot file the run attached (none if the
     log has no robot file with feet)."""
-    for attachment in reversed(run.attachments):
-        if not attachment.name.endswith((".yaml", ".yml")):
-            continue
-        try:
-            spec = yaml.safe_load(attachment.data)
-        except yaml.YAMLError:
-            continue
-        feet = spec.get("feet") if isinstance(spec, dict) else None
-        if isinstance(feet, dict):
-            return {str(name): [str(c) for c in foot.get("corners", [])]
-                    for name, foot in feet.items() if isinstance(foot, dict)}
-    return {}
+    return {foot: corners for foot, (_, corners) in foot_specs(run).items()}
 
 
 def load_threshold(run: RunData) -> float:
