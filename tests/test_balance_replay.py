@@ -15,6 +15,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from log_fixtures import two_feet_robot_yaml
 
 from contactplan.analysis.balance import balance_track, overhangs, signed_margin
 from contactplan.analysis.rundata import load_run
@@ -39,12 +40,7 @@ URDF = """<robot name="leaner">
 </robot>
 """
 CORNERS = {"fl": (0.1, 0.05), "fr": (0.1, -0.05), "br": (-0.1, -0.05), "bl": (-0.1, 0.05)}
-ROBOT_YAML = f"""name: leaner
-urdf: leaner.urdf
-feet:
-  l_foot: {{link: l_foot, sole: l_sole, toe: l_c_fl, corners: {[f"l_c_{c}" for c in CORNERS]}}}
-  r_foot: {{link: r_foot, sole: r_sole, toe: r_c_fl, corners: {[f"r_c_{c}" for c in CORNERS]}}}
-""".replace("'", "")
+ROBOT_YAML = two_feet_robot_yaml("leaner", CORNERS, sole="{side}_sole")
 FEET_Y = {"l": 0.1, "r": -0.1}
 HAND_FROM = 1.6  # [s] a hand presses on the table from then on
 X0 = 0.005  # [m] the pelvis at t = 0

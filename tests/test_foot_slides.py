@@ -12,6 +12,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from log_fixtures import two_feet_robot_yaml
 
 from contactplan.analysis.rundata import load_run
 from contactplan.analysis.slides import foot_slides
@@ -22,12 +23,7 @@ DT = 1e-3
 TICKS = 2001  # 0 .. 2 s
 MASS = 100.0  # kg: a foot counts as loaded from 5 % of the weight, 49 N
 CORNERS = {"fl": (0.15, 0.05), "fr": (0.15, -0.05), "br": (-0.1, -0.05), "bl": (-0.1, 0.05)}
-ROBOT_YAML = f"""name: slider
-urdf: slider.urdf
-feet:
-  l_foot: {{link: l_foot, sole: l_foot, toe: l_c_fl, corners: {[f"l_c_{c}" for c in CORNERS]}}}
-  r_foot: {{link: r_foot, sole: r_foot, toe: r_c_fl, corners: {[f"r_c_{c}" for c in CORNERS]}}}
-""".replace("'", "")
+ROBOT_YAML = two_feet_robot_yaml("slider", CORNERS)
 YAW = math.pi / 2  # the left foot's link is turned 90 degrees: its corners are rotated
 
 

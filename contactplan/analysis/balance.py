@@ -166,7 +166,9 @@ def _other_support(run: RunData, contact_t: np.ndarray, time: float, foot_links:
     `/contacts/truth` sample nearest `time`? (True when the log has no contacts there.)"""
     if not len(contact_t):
         return True
-    k = int(np.argmin(np.abs(contact_t - time)))
+    k = int(np.searchsorted(contact_t, time))
+    if k == len(contact_t) or (k > 0 and time - contact_t[k - 1] < contact_t[k] - time):
+        k -= 1
     return any(touch.link not in foot_links and touch.normal_force > limit
                for touch in run.contacts[k][1])
 
