@@ -25,6 +25,16 @@ def _expr(a: np.ndarray, b: np.ndarray) -> placo.Expression:
 
 FOOT_PRESS_SHARE = 0.12  # of the robot's weight, per supporting foot
 TORQUE_MARGIN = 0.9  # share of each joint's effort limit the static torques may use
+# Soft weights of the force distribution, per N^2 of each residual: for a 175 kg robot a 1 N
+# equilibrium residual costs what a 100 N shortfall under a floor costs, and a 100 N tangential
+# force what a 17 N shortfall costs, so a squeeze no longer pays for meeting a floor. Measured
+# on the car egress (session 15, docs/environment-polaris-ranger.md): with the former
+# tangential weight (10) the soft floors are still met by a lateral squeeze; 100, 250, 400 and
+# 1000 each fail the egress somewhere else (the nominal run is sensitive to the feed-forward's
+# details), 300 completes it.
+EQUILIBRIUM_WEIGHT = 1e4
+FLOOR_WEIGHT = 1.0
+TANGENTIAL_WEIGHT = 300.0  # relative to a normal force's, in the least-effort term
 
 
 class StaticTorques:
@@ -47,10 +57,12 @@ class StaticTorques:
         """Static torques at q for the least-effort force distribution (None if infeasible).
 
         Among the forces that balance the base within the friction boxes, take the smallest,
-        with tangential components weighted ten times the normal ones: commanding internal
+        with tangential components weighted far above the normal ones: commanding internal
         squeezing between contacts (which a min-torque-ratio optimum happily contains) would
-        make the joints push the robot along its contacts. `scales` (contact name -> factor)
-        shrink a contact's force bounds, e.g. to unload a foot before it lifts.
+        make the joints push the robot along its contacts. The lower bounds (the plan's
+        `force_min`, the feet's minimum press) are soft: they give way before the equilibrium
+        and before a squeeze does. `scales` (contact name -> factor) shrink a contact's force
+        bounds, e.g. to unload a foot before it lifts.
         """
         robot = self.robot
         robot.update(q)
@@ -76,11 +88,13 @@ class StaticTorques:
         base = jt[:6] @ rotation
         # equilibrium as a very stiff soft constraint: off the support's edge (a weight shift
         # under way) this still returns the best-balancing forces instead of failing
-        problem.add_constraint(_expr(base, -gravity[:6]) == 0).configure("soft", 1e4)
+        problem.add_constraint(_expr(base, -gravity[:6]) == 0).configure("soft",
+                                                                      EQUILIBRIUM_WEIGHT)
         scale = scales or {}
-        bounds = [scale.get(point["contact"], 1.0)
-                  * max(point["force_min"], floor.get(id(point), 0.0)) for point in points]
-        # rows: -f_n <= -bound (m), f_n <= force_max (m), then per point +-f_u, +-f_v <= mu f_n
+        floors = np.array([scale.get(point["contact"], 1.0)
+                           * max(point["force_min"], floor.get(id(point), 0.0))
+                           for point in points])
+        # rows: f_n >= 0 (m), f_n <= force_max (m), then per point +-f_u, +-f_v <= mu f_n
         a = np.zeros((6 * m, 3 * m))
         idx = np.arange(m)
         a[idx, 3 * idx] = -1.0
@@ -90,11 +104,17 @@ class StaticTorques:
         for j, (axis, sign) in enumerate(((1, 1.0), (1, -1.0), (2, 1.0), (2, -1.0))):
             a[friction + j, 3 * idx + axis] = sign
             a[friction + j, 3 * idx] = -mu
-        b = np.concatenate([np.array(bounds),
+        b = np.concatenate([np.zeros(m),
                             -np.array([p["force_max"] * scale.get(p["contact"], 1.0)
                                        for p in points]),
                             np.zeros(4 * m)])
         problem.add_constraint(_expr(a, b) <= 0)
+        # the floors (the plan's lower bounds, the feet's minimum press) give way before the
+        # equilibrium does: with the body off the place where they balance (a real body a few
+        # centimetres from the planned one), hard floors leave only the tangential forces to
+        # balance the moments, and the feed-forward then squeezes the feet against each other
+        # along the ground, which drives a foot across it
+        problem.add_constraint(_expr(a[:m], floors) <= 0).configure("soft", FLOOR_WEIGHT)
         # joint torques within the effort limits (soft, stiff): never plan loads the actuators
         # cannot carry, e.g. an elbow leaning on a bar
         joint_map = jt[6:] @ rotation
@@ -103,7 +123,7 @@ class StaticTorques:
         bound = np.concatenate([gravity[6:] - limit, -gravity[6:] - limit])
         problem.add_constraint(_expr(over / robot.effort.max(), bound / robot.effort.max())
                                <= 0).configure("soft", 1e3)
-        weights = np.tile([1.0, 10.0, 10.0], m) / (robot.mass * 9.81)
+        weights = np.tile([1.0, TANGENTIAL_WEIGHT, TANGENTIAL_WEIGHT], m) / (robot.mass * 9.81)
         problem.add_constraint(_expr(np.diag(weights), np.zeros(3 * m)) == 0).configure(
             "soft", 1.0)
         try:
