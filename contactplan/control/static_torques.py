@@ -28,9 +28,9 @@ TORQUE_MARGIN = 0.9  # share of each joint's effort limit the static torques may
 # Soft weights of the force distribution, per N^2 of each residual: for a 175 kg robot a 1 N
 # equilibrium residual costs what a 100 N shortfall under a floor costs, and a 100 N tangential
 # force what a 17 N shortfall costs, so a squeeze no longer pays for meeting a floor. Measured
-# on the car egress (session 15, docs/environment-polaris-ranger.md): with the former
+# on the reference task (session 15, in its environment's document): with the former
 # tangential weight (10) the soft floors are still met by a lateral squeeze; 100, 250, 400 and
-# 1000 each fail the egress somewhere else (the nominal run is sensitive to the feed-forward's
+# 1000 each fail it somewhere else (the nominal run is sensitive to the feed-forward's
 # details), 300 completes it.
 EQUILIBRIUM_WEIGHT = 1e4
 FLOOR_WEIGHT = 1.0
