@@ -231,13 +231,17 @@ transitions:
     motions:                                   # right foot out over the door sill
       - {swing: r_foot, clearance: 0.08, duration: 3.0, touchdown: soft}
       - {move: pose, duration: 2.0}
-    done_when: {force_above: {r_foot: 100.0}}
+    # seated, the jig holds the hip where it slid to while the foot went out (up to 6 cm from
+    # the plan in randomized trials), and the pelvis cannot close that error until the hip is
+    # released: the 5 cm default never held there
+    done_when: {force_above: {r_foot: 100.0}, tracking_error_below: 0.10}
   - from: right_foot_out
     to: lean_forward
     motions:                                   # wrists off, torso over the thighs
       - {release: r_wrist, retreat: 0.06, duration: 0.5}
       - {release: l_wrist, retreat: 0.06, duration: 0.5}
       - {move: pose, duration: 4.0}
+    done_when: {tracking_error_below: 0.10}   # the hip still on the jig (see above)
   - from: lean_forward
     to: stand_up_inside
     shift: 5.0        # stand up: the planned support pose is balanced on the feet alone
