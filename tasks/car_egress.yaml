@@ -231,9 +231,9 @@ transitions:
     motions:                                   # right foot out over the door sill
       - {swing: r_foot, clearance: 0.08, duration: 3.0, touchdown: soft}
       - {move: pose, duration: 2.0}
-    # seated, the jig holds the hip where it slid to while the foot went out (up to 6 cm from
-    # the plan in randomized trials), and the pelvis cannot close that error until the hip is
-    # released: the 5 cm default never held there
+    # seated, the jig holds the hip where it slid to while the foot went out (5.7-5.8 cm from
+    # the plan in two of eight randomized trials), and the pelvis cannot close that error until
+    # the hip is released: the 5 cm default then never holds
     done_when: {force_above: {r_foot: 100.0}, tracking_error_below: 0.10}
   - from: right_foot_out
     to: lean_forward
