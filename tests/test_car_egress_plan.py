@@ -19,6 +19,7 @@ from plan_oracle import assert_static_equilibrium, transition_records, urdf_mode
 from scipy.spatial import ConvexHull
 
 from contactplan.emulator.world import RobotBody, build_environment
+from contactplan.plan.planfile import cached_plan_path, write_plan
 from contactplan.plan.planner import plan_task
 from contactplan.spec.project import LoadedTask, load_task
 
@@ -34,6 +35,10 @@ def loaded() -> LoadedTask:
 @pytest.fixture(scope="module")
 def plan(loaded: LoadedTask) -> dict:
     document, _ = plan_task(loaded, workers=2)
+    # cached as `contactplan plan` caches it (same files, same planner: the same plan), so
+    # the end-to-end run (tests/test_car_egress_run.py, collected after this file) reuses it
+    # instead of planning the task a second time
+    write_plan(document, cached_plan_path(loaded))
     return document
 
 

@@ -28,6 +28,8 @@ TASK = ROOT / "tasks" / "car_egress.yaml"
 
 @pytest.fixture(scope="module")
 def egress(tmp_path_factory: pytest.TempPathFactory) -> tuple[dict, int, RunData]:
+    """The main job as a newcomer types it; it plans, or reuses the plan cached for these
+    files (tests/test_car_egress_plan.py caches the one it checks)."""
     out = tmp_path_factory.mktemp("egress")
     result = CliRunner().invoke(app, ["run", str(TASK), "-o", str(out), "--json"])
     return json.loads(result.stdout), result.exit_code, load_run(out / "run.mcap")
