@@ -10,6 +10,7 @@ import hashlib
 import json
 import math
 import os
+import secrets
 from pathlib import Path
 from typing import Any
 
@@ -44,10 +45,19 @@ def _finite(value: Any) -> Any:
 
 
 def write_plan(document: dict[str, Any], path: Path) -> None:
+    """Write atomically: readers see the old file or the whole new one. The temporary file
+    is unique to this writer, so two processes caching the same plan at once (two runs of
+    one task, parallel test workers) cannot write into each other's."""
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_suffix(".json.tmp")
-    tmp.write_text(json.dumps(_finite(document), indent=1, allow_nan=False) + "\n")
-    tmp.replace(path)
+    text = json.dumps(_finite(document), indent=1, allow_nan=False) + "\n"
+    # named, not mkstemp'd: the file gets the permissions any new file gets (mkstemp: 0600)
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.{secrets.token_hex(4)}.tmp")
+    try:
+        tmp.write_text(text)
+        tmp.replace(path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
 
 
 def read_plan(path: Path) -> dict[str, Any]:
