@@ -35,9 +35,9 @@ def loaded() -> LoadedTask:
 @pytest.fixture(scope="module")
 def plan(loaded: LoadedTask) -> dict:
     document, _ = plan_task(loaded, workers=2)
-    # cached as `contactplan plan` caches it (same files, same planner: the same plan), so
-    # the end-to-end run (tests/test_car_egress_run.py, collected after this file) reuses it
-    # instead of planning the task a second time
+    # cached as `contactplan plan` caches it (same files, same planner: the same plan): the
+    # end-to-end run (tests/test_car_egress_run.py) reuses it when it starts after this, and
+    # plans the task itself when it does not (alone, or first on another xdist worker)
     write_plan(document, cached_plan_path(loaded))
     return document
 
