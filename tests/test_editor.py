@@ -254,11 +254,7 @@ def test_session_input_errors(tmp_path):
 # --- the command ----------------------------------------------------------------------------
 
 
-# Ctrl-C is Python's KeyboardInterrupt only where SIGINT is not ignored: a suite started in the
-# background (`pytest &` in a script) hands its children an ignored SIGINT, and the stop below
-# would never arrive; the child sets the interactive default itself
-CLI = [sys.executable, "-c", "import signal; signal.signal(signal.SIGINT, "
-       "signal.default_int_handler); from contactplan.cli import app; app()"]
+CLI = [sys.executable, "-c", "from contactplan.cli import app; app()"]
 
 
 def _free_port() -> int:

@@ -378,10 +378,7 @@ def test_repair_makes_a_truncated_file_whole(tmp_path: Path) -> None:
 
 
 CHILD = """
-import signal, sys, time
-# Ctrl-C as in a terminal even when the suite runs in the background (its children then
-# inherit an ignored SIGINT, and no KeyboardInterrupt would ever be raised)
-signal.signal(signal.SIGINT, signal.default_int_handler)
+import sys, time
 sys.path.insert(0, {tests!r})
 from test_log import tick_messages
 from contactplan.log import RunLogger
@@ -522,19 +519,7 @@ def test_not_an_mcap_file_is_an_error_but_an_empty_one_is_not(tmp_path: Path) ->
         list(read_messages(text))
 
 
-@pytest.fixture
-def interactive_sigint() -> Iterator[None]:
-    """SIGINT raising KeyboardInterrupt, as in a terminal, for the test's duration: a suite run
-    in the background (`pytest &` in a script) starts with SIGINT ignored."""
-    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
-    try:
-        yield
-    finally:
-        signal.signal(signal.SIGINT, previous)
-
-
-def test_ctrl_c_during_a_write_lands_after_the_record_is_complete(
-        tmp_path: Path, interactive_sigint: None) -> None:
+def test_ctrl_c_during_a_write_lands_after_the_record_is_complete(tmp_path: Path) -> None:
     path = tmp_path / "sigint.mcap"
     handler = signal.getsignal(signal.SIGINT)
     with pytest.raises(KeyboardInterrupt):
