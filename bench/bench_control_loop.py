@@ -9,7 +9,7 @@ of two code versions, whose plan caches may differ).
 Three loops of S simulated seconds each (default 5), in one process, each on a fresh
 emulator of the task's robot and environment, started at the plan's first pose:
 
-1. the executor as ``contactplan run`` builds it (``contactplan.run.execute``), logging every
+1. the executor as ``contactplan run`` builds it (``contactplan.run.build_executor``), logging every
    tick to a throw-away run.mcap through ``contactplan.run._Recorder``, with
    ``Executor(..., profile=True)``;
 2. the same executor without an observer (no logging): the control loop alone;
@@ -52,13 +52,13 @@ from typing import Any
 import numpy as np
 
 from contactplan.cli import run_planner
-from contactplan.control.executor import Executor, TickRecord
+from contactplan.control.executor import TickRecord
 from contactplan.control.reference import planned_poses
 from contactplan.emulator.emulator import Emulator
 from contactplan.log.writer import RunLogger
 from contactplan.model.robot import RobotModel
 from contactplan.plan.planfile import read_plan_for
-from contactplan.run import _Recorder
+from contactplan.run import _Recorder, build_executor
 from contactplan.spec.project import LoadedTask, load_task
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -171,17 +171,13 @@ def run_executor(
     profile lists the executor's own functions rather than the timing wrappers.
     """
     robot = RobotModel(loaded.urdf_path, loaded.robot)
-    poses, supports = planned_poses(plan, robot, loaded.task)
+    poses, _ = planned_poses(plan, robot, loaded.task)
     emulator = new_emulator(loaded, poses[0].q)
     with emulator:
         logger = RunLogger(log_dir / "run.mcap") if log_dir is not None else None
-        recorder = (
-            _Recorder(logger, emulator, robot.joint_names, robot.effort)
-            if logger is not None
-            else None
-        )
+        recorder = _Recorder(logger, emulator, robot) if logger is not None else None
         clock = TickClock(recorder)
-        executor = Executor(robot, loaded.task, poses, supports, emulator, None, clock, True)
+        executor = build_executor(loaded, plan, robot, emulator, clock, profile=True)
         parts = {
             "reference": Timed(executor._reference),
             "qp_step": Timed(executor.qp.step),

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import json
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -16,6 +17,7 @@ import numpy as np
 import pinocchio as pin
 
 from contactplan.control.executor import ExecutionResult, Executor, TickRecord
+from contactplan.control.hardware import Hardware
 from contactplan.control.inputs import OperatorInputs
 from contactplan.control.reference import planned_poses, planned_vias
 from contactplan.emulator.emulator import Emulator, Truth
@@ -179,6 +181,18 @@ def judge_success(loaded: LoadedTask, truth: Truth, result: ExecutionResult,
     return True, "all success criteria hold"
 
 
+def build_executor(loaded: LoadedTask, plan: dict[str, Any], robot: RobotModel,
+                   hardware: Hardware, observer: Callable[[TickRecord], None] | None = None,
+                   inputs: OperatorInputs | None = None, profile: bool = False) -> Executor:
+    """The executor of a plan exactly as `contactplan run` drives it: planned poses, support
+    and via poses, and the environment for online collision avoidance. The benchmark builds
+    its loops here too, so what it measures is what a run executes."""
+    poses, supports = planned_poses(plan, robot, loaded.task)
+    vias = planned_vias(plan, robot, loaded.task)
+    return Executor(robot, loaded.task, poses, supports, hardware, inputs, observer, profile,
+                    vias, Environment.from_spec(loaded.environment))
+
+
 def execute(loaded: LoadedTask, plan: dict[str, Any], out_dir: Path, *, gui: bool = False,
             seed: int = 0, inputs_path: Path | None = None, max_time: float | None = None,
             profile: bool = False, faults: Faults | None = None,
@@ -189,8 +203,7 @@ def execute(loaded: LoadedTask, plan: dict[str, Any], out_dir: Path, *, gui: boo
     keeps the nominal model. `seed` seeds the emulator's sensor noise.
     """
     robot = RobotModel(loaded.urdf_path, loaded.robot)
-    poses, supports = planned_poses(plan, robot, loaded.task)
-    vias = planned_vias(plan, robot, loaded.task)
+    poses, _ = planned_poses(plan, robot, loaded.task)
     inputs = OperatorInputs.load(inputs_path, robot) if inputs_path else None
     out_dir.mkdir(parents=True, exist_ok=True)
     emulator = Emulator(loaded.robot, loaded.environment, poses[0].q, urdf=loaded.urdf_path,
@@ -208,8 +221,7 @@ def execute(loaded: LoadedTask, plan: dict[str, Any], out_dir: Path, *, gui: boo
         if faults is not None:  # what was injected, for replay and failure analysis
             logger.metadata("faults", {"json": json.dumps(faults.as_dict())})
         recorder = _Recorder(logger, emulator, robot)
-        executor = Executor(robot, loaded.task, poses, supports, emulator, inputs, recorder,
-                            profile, vias, Environment.from_spec(loaded.environment))
+        executor = build_executor(loaded, plan, robot, emulator, recorder, inputs, profile)
         result = executor.run(max_time)
         wall = time.perf_counter() - started
         truth = emulator.truth()
