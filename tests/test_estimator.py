@@ -387,6 +387,93 @@ def test_hysteresis_band_and_the_papers_exact_rule(robot: RobotModel, spec: Robo
         assert got == expected, hysteresis
 
 
+# --- sliding feet (slip_ratio) -----------------------------------------------------------------
+
+
+def _pushed_feet(oracle: Oracle, t: float, forces: dict[str, tuple[float, float]]
+                 ) -> SensorData:
+    """Sensors at t with each foot's world force (horizontal along x, vertical), in weights."""
+    s = oracle.sensors(t, loads={})
+    q = oracle.q(t)
+    pin.framesForwardKinematics(oracle.model, oracle.data, q)
+    for foot, (horizontal, vertical) in forces.items():
+        sole = oracle.data.oMf[oracle.model.getFrameId(oracle.spec.feet[foot].sole)].rotation
+        world = oracle.weight * np.array([horizontal, 0.0, vertical])
+        s.foot_wrench[foot] = np.concatenate([sole.T @ world, np.zeros(3)])
+    return s
+
+
+def test_a_sliding_foot_is_not_taken_as_the_reference(robot: RobotModel, spec: RobotSpec
+                                                       ) -> None:
+    """The right foot carries the most but is pushed at its friction limit and slides (the
+    oracle keeps the left toe still, so the right foot travels with the moving legs); the
+    paper's rule latches it and errs by its travel, slip_ratio takes the left foot."""
+    q0 = standing_q0(robot)
+    oracle = Oracle(spec, q0, LEFT_TOE_MOTION)
+    forces = {"r_foot": (0.55, 0.65), "l_foot": (0.03, 0.3)}  # r: 0.85 of its load
+    ticks = round(oracle.duration / DT)
+    toe = oracle.model.getFrameId(spec.feet["r_foot"].toe)
+    pin.framesForwardKinematics(oracle.model, oracle.data, oracle.q(0.0))
+    start = oracle.data.oMf[toe].translation.copy()
+    pin.framesForwardKinematics(oracle.model, oracle.data, oracle.q(oracle.duration - DT))
+    slide = float(np.linalg.norm(oracle.data.oMf[toe].translation - start))
+    errors, refs = {}, {}
+    for ratio in (None, 0.7):
+        estimator = PelvisEstimator(robot, EstimatorSpec(slip_ratio=ratio), DT)
+        estimator.reset(q0)
+        got = [estimator.update(_pushed_feet(oracle, k * DT, forces)) for k in range(ticks)]
+        truth = np.array([oracle.pose(k * DT)[0] for k in range(ticks)])
+        errors[ratio] = np.linalg.norm(np.array([e.position for e in got]) - truth, axis=1)
+        refs[ratio] = {e.reference_point for e in got}
+        assert estimator.slipping() == {"l_foot": False, "r_foot": ratio is not None}
+    print(f"right toe slides {slide * 100:.1f} cm; final error: paper's rule "
+          f"{errors[None][-1] * 100:.2f} cm, slip_ratio 0.7 {errors[0.7][-1] * 1e3:.3f} mm")
+    assert slide > 0.05
+    assert refs[None] == {"r_foot"} and refs[0.7] == {"l_foot"}
+    assert errors[None][-1] > 0.5 * slide
+    assert errors[0.7].max() < 0.5e-3
+
+
+def test_with_every_foot_sliding_the_imu_carries_the_estimate_for_max_coast(
+        robot: RobotModel, spec: RobotSpec) -> None:
+    """Both feet at their friction limit: no reference point for max_coast, the IMU alone
+    predicts (exact here: a noise-free IMU), then the most loaded foot again."""
+    q0 = standing_q0(robot)
+    oracle = Oracle(spec, q0, LEFT_TOE_MOTION)
+    forces = {"r_foot": (0.5, 0.6), "l_foot": (0.3, 0.35)}
+    coast = 0.2
+    estimator = PelvisEstimator(robot, EstimatorSpec(slip_ratio=0.7, max_coast=coast), DT)
+    estimator.reset(q0)
+    ticks = round(0.6 / DT)
+    got = [estimator.update(_pushed_feet(oracle, k * DT, forces)) for k in range(ticks)]
+    names = [e.reference_point for e in got]
+    coasting = round(coast / DT)
+    assert names[:coasting] == ["imu"] * coasting
+    assert set(names[coasting:]) == {"r_foot"}
+    truth = np.array([oracle.pose(k * DT)[0] for k in range(coasting)])
+    drift = np.linalg.norm(np.array([e.position for e in got[:coasting]]) - truth, axis=1)
+    assert drift.max() < 1e-4
+    # the foot taken after the coast is latched where the estimate is: no jump
+    step = np.linalg.norm(got[coasting].position - got[coasting - 1].position)
+    assert step < 1e-3
+
+
+def test_slip_ratio_leaves_the_pelvis_reference_and_unslipping_feet_alone(
+        robot: RobotModel, spec: RobotSpec) -> None:
+    """Feet well inside friction, or carrying too little to judge: the paper's choice."""
+    q0 = standing_q0(robot)
+    oracle = Oracle(spec, q0, [Segment(PELVIS, 0.1)])
+    cases = [
+        ({"r_foot": (0.1, 0.6), "l_foot": (0.0, 0.3)}, "r_foot"),  # no slip
+        ({"r_foot": (0.03, 0.04), "l_foot": (0.02, 0.02)}, PELVIS),  # seated: paper's pelvis
+        ({"r_foot": (0.5, 0.6), "l_foot": (0.03, 0.03)}, "imu"),  # the other under 5 % W
+    ]
+    for forces, expected in cases:
+        estimator = PelvisEstimator(robot, EstimatorSpec(slip_ratio=0.7), DT)
+        estimator.reset(q0)
+        assert estimator.update(_pushed_feet(oracle, 0.0, forces)).reference_point == expected
+
+
 def test_update_time(robot: RobotModel, spec: RobotSpec) -> None:
     """Report only: the estimator runs once per 1 kHz tick (target <= 50 us)."""
     q0 = standing_q0(robot)

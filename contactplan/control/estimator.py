@@ -25,6 +25,8 @@ from contactplan.spec.task import EstimatorSpec
 
 G = 9.81
 PELVIS = "pelvis"  # the reference-point name of the base itself
+IMU_ONLY = "imu"  # no reference point: every loaded foot slides (slip_ratio), IMU alone
+SLIP_MIN_SHARE = 0.05  # share of the weight a foot needs to be judged for slip (or replace one)
 
 
 @dataclass(frozen=True)
@@ -119,6 +121,9 @@ class PelvisEstimator:
         self._q_local = robot.neutral()  # base at the identity: FK gives base-frame placements
         self._q_local[:7] = [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0]
         self._up_force = [0.0] * len(self.feet)
+        self._horizontal = [0.0] * len(self.feet)  # world-horizontal foot forces [N]
+        self._slip_ratio = spec.slip_ratio
+        self._slipping = [False] * len(self.feet)
         self.reset(robot.neutral())
 
     # --- public ---------------------------------------------------------------------------
@@ -134,6 +139,8 @@ class PelvisEstimator:
         self._wrenches: dict[str, np.ndarray] = {}  # last foot wrenches, sole frame
         self._predict_next = False
         self._rotation = rotation_xyzw(q0[3:7])
+        self._coasted = 0.0  # s on the IMU alone since the last reference point
+        self._latched: str | None = None  # the last reference point (not IMU_ONLY)
 
     def update(self, sensors: SensorData) -> BaseEstimate:
         """One tick: predict with the IMU, pick the reference point, correct with kinematics."""
@@ -150,10 +157,14 @@ class PelvisEstimator:
         self._q_local[7:] = sensors.q
         pin.forwardKinematics(self._model, self._data, self._q_local)
         reference = self._choose_reference(rotation, sensors.foot_wrench)
+        if self._slip_ratio is not None:
+            reference = self._avoid_slipping(reference)
         switched = reference != self.reference
         self._wrenches = sensors.foot_wrench
 
-        if reference == PELVIS:
+        if reference == IMU_ONLY:
+            pass  # predicted with the IMU above; nothing stationary to correct it with
+        elif reference == PELVIS:
             if switched:
                 self.reference_position = position.copy()  # latch: no jump
             (k_pp, k_pv), (k_vp, k_vv) = self._gain_values[PELVIS]
@@ -174,6 +185,8 @@ class PelvisEstimator:
             position += k_p * e_p
             velocity += k_v * e_p
         self.reference = reference
+        if reference != IMU_ONLY:
+            self._latched = reference
 
         return BaseEstimate(
             time=sensors.time,
@@ -235,14 +248,21 @@ class PelvisEstimator:
         if not self._base_is_joint:
             up = up @ self._base_rotation_t  # ... in the free-flyer joint frame
         model, data, forces = self._model, self._data, self._up_force
+        horizontal = self._horizontal
         for i, (foot, sole) in enumerate(zip(self.feet, self._sole_ids, strict=True)):
             wrench = wrenches.get(foot)
             if wrench is None:
                 forces[i] = 0.0
+                horizontal[i] = 0.0
             else:
-                sole_up = up @ pin.updateFramePlacement(model, data, sole).rotation
-                forces[i] = float(sole_up @ wrench[:3])
-        band, current = self._band, self.reference
+                turn = pin.updateFramePlacement(model, data, sole).rotation
+                forces[i] = float(up @ turn @ wrench[:3])
+                if self._slip_ratio is not None:  # |f - (f.z) z|, world frame
+                    world = rotation @ (turn @ wrench[:3]) if self._base_is_joint else \
+                        rotation @ (self._base_rotation_t @ (turn @ wrench[:3]))
+                    horizontal[i] = float(np.hypot(world[0], world[1]))
+        band, current = self._band, self._latched if self.reference == IMU_ONLY \
+            else self.reference
         threshold = self._threshold
         if current is not None:
             threshold += 0.5 * band if current == PELVIS else -0.5 * band
@@ -253,6 +273,41 @@ class PelvisEstimator:
             if forces[best] - forces[self._foot_index[current]] <= band:
                 return current
         return self.feet[best]
+
+    def _avoid_slipping(self, choice: str) -> str:
+        """The paper's choice unless that foot slides: then the most loaded foot that does
+        not, and with none, the IMU alone for up to `max_coast` (then the choice again).
+
+        A foot slides when its horizontal force reaches the friction limit; `slip_ratio`,
+        set a little below the friction coefficient, marks the feet that are there (world
+        frame: the sole of a foot rolling onto its heel is tilted). Only feet carrying at
+        least SLIP_MIN_SHARE of the weight are judged or taken: a lightly loaded foot's
+        force ratio says nothing. The pelvis (no force sensor) is kept as the paper picks it.
+        """
+        if choice == PELVIS:
+            self._coasted = 0.0
+            return choice
+        assert self._slip_ratio is not None
+        minimum = SLIP_MIN_SHARE * self.weight
+        standing = []
+        for i, up in enumerate(self._up_force):
+            self._slipping[i] = up >= minimum and self._horizontal[i] > self._slip_ratio * up
+            if up >= minimum and not self._slipping[i]:
+                standing.append(i)
+        if self._foot_index[choice] in standing:
+            self._coasted = 0.0
+            return choice
+        if standing:
+            self._coasted = 0.0
+            return self.feet[max(standing, key=self._up_force.__getitem__)]
+        if self._coasted < self.spec.max_coast:
+            self._coasted += self.dt
+            return IMU_ONLY
+        return choice
+
+    def slipping(self) -> dict[str, bool]:
+        """Which feet were taken to slide at the last update (all False without slip_ratio)."""
+        return dict(zip(self.feet, self._slipping, strict=True))
 
     def _rolling_point(self, foot: int, wrench: np.ndarray | None, rotation: np.ndarray,
                        switched: bool) -> np.ndarray:

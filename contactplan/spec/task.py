@@ -398,6 +398,18 @@ class EstimatorSpec(Spec):
         description="share of the weight by which forces must cross a switching threshold "
         "before the reference point changes (0: the paper's heuristic exactly)",
     )
+    slip_ratio: Positive | None = Field(
+        None,
+        description="a foot whose horizontal force exceeds this share of its vertical force "
+        "(world frame) is taken to slide and is not used as a reference point; null: never "
+        "(the paper's rule). Set it a little below the friction coefficient of the surfaces "
+        "the feet stand on",
+    )
+    max_coast: NonNegative = Field(
+        0.5,
+        description="with slip_ratio set, while every loaded foot slides the estimate runs on "
+        "the IMU alone for at most this long [s], then takes the most loaded foot again",
+    )
     foot_point: Literal["toe", "center_of_pressure"] = Field(
         "toe",
         description="which point of the reference foot is taken as fixed: the toe (the "
