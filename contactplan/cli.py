@@ -331,6 +331,38 @@ def replay(
 
 
 @app.command()
+def estimate(
+    run_log: Annotated[Path, typer.Argument(help="run log (run.mcap)", show_default=False)],
+    settings: Annotated[
+        list[str] | None,
+        typer.Option("--set", help="estimator setting to change, key=value (repeatable), "
+                     "e.g. --set reference_force_fraction=0.5"),
+    ] = None,
+    as_json: Annotated[bool, typer.Option("--json", help="print the result as JSON")] = False,
+) -> None:
+    """Re-run the pelvis estimator on a run's logged sensors with other settings; its error
+    against the logged truth (open loop: minutes of simulation in seconds)."""
+    from contactplan.analysis.reestimate import Reestimate, parse_settings, reestimate, report
+    from contactplan.analysis.rundata import NotARunLog
+
+    def work() -> Reestimate:
+        try:
+            overrides.update(parse_settings(settings or []))
+            return reestimate(run_log, overrides)
+        except (NotARunLog, ValueError) as exc:  # a bad log or setting: the user's to fix
+            typer.echo(f"error: {exc}", err=True)
+            raise typer.Exit(code=2) from None
+
+    overrides: dict[str, object] = {}
+    result = guarded(work)
+    if as_json:
+        typer.echo(json.dumps(result.as_dict(), indent=2))
+    else:
+        for line in report(result, overrides):
+            typer.echo(line)
+
+
+@app.command()
 def edit(
     task: TaskArg,
     phase: Annotated[str, typer.Option("--phase", help="phase whose nominal pose to edit")],

@@ -64,11 +64,20 @@ class _Recorder:
         self.ticks = 0
         self.truth_errors: list[float] = []
         self.estimate_errors: list[float] = []
+        # The observer is called after the tick's physics step, when the emulator is already
+        # at the next instant: what is read then belongs to the next record. So the truth of
+        # each instant is read one call ahead (the first before the run starts), and every
+        # topic of a record holds values of the record's own time.
+        self._truth = emulator.truth()
+        self._poses = emulator.link_poses()
         self.last_truth: Truth | None = None
 
     def __call__(self, r: TickRecord) -> None:
         log, t = self.log, r.time
-        truth = self.emulator.truth()
+        truth = self._truth
+        if abs(truth.time - t) > 1e-9:
+            raise RuntimeError(f"ground truth of t={truth.time:.6f} s for the record of "
+                               f"t={t:.6f} s: the recorder missed a tick")
         self.last_truth = truth
         log.log("/truth/base", t, {"position": truth.position, "orientation": truth.orientation,
                                     "linear_velocity": truth.linear_velocity,
@@ -90,6 +99,9 @@ class _Recorder:
             sensors.append({"name": foot, "upward_force": float(wrench[2]),
                             "force": wrench[:3], "torque": wrench[3:]})
         log.log("/sensors/foot_ft", t, {"sensors": sensors})
+        log.log("/sensors/imu", t, {"orientation": s.imu_orientation,
+                                     "angular_velocity": s.imu_angular_velocity,
+                                     "linear_acceleration": s.imu_linear_acceleration})
         for event in r.events:
             log.phase(event.time, event.phase, event.event, event.reason)
         if self.ticks % POINTS_PERIOD == 0 and r.model_q is not None:
@@ -99,12 +111,14 @@ class _Recorder:
                 {"link": c.link, "body": c.body, "normal_force": c.normal_force,
                  "position": c.position, "points": c.points} for c in truth.contacts]})
         if self.ticks % TF_PERIOD == 0:
-            poses = self.emulator.link_poses()
-            frames = [("world", name, pose[0], pose[1]) for name, pose in poses.items()]
+            frames = [("world", name, pose[0], pose[1]) for name, pose in self._poses.items()]
             log.log_tf(t, frames)
         self.truth_errors.append(float(np.linalg.norm(r.reference.pelvis - truth.position)))
         self.estimate_errors.append(float(np.linalg.norm(e.position - truth.position)))
         self.ticks += 1
+        self._truth = self.emulator.truth()  # the next record's instant
+        if self.ticks % TF_PERIOD == 0:
+            self._poses = self.emulator.link_poses()
 
     def _log_points(self, r: TickRecord) -> None:
         """`/desired/points`: each tracked point's reference and where the QP's model has it

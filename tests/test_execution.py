@@ -58,9 +58,33 @@ def test_log_has_every_contract_topic(run_dir: tuple[Path, dict, int]) -> None:
     out, _, _ = run_dir
     topics = {topic for topic, _, _ in read_messages(out / "run.mcap")}
     for topic in ("/truth/base", "/estimate/base", "/desired/base", "/joint_states",
-                  "/joint_commands", "/contacts/truth", "/sensors/foot_ft", "/phase", "/tf",
+                  "/joint_commands", "/contacts/truth", "/sensors/foot_ft", "/sensors/imu",
+                  "/phase", "/tf",
                   "/run/summary", "/desired/points"):
         assert topic in topics
+
+
+def test_every_topic_of_a_tick_holds_values_of_its_own_instant(
+        run_dir: tuple[Path, dict, int]) -> None:
+    """The nominal run has noise-free sensors, so at each log time the IMU reading must be
+    the true pelvis orientation, and the estimate's orientation (the IMU reading it used)
+    the same: a topic stamped one physics step off shows as a tick's rotation between them
+    (the sensors and the truth of the next instant were once logged under this one)."""
+    out, _, _ = run_dir
+    by_time: dict[float, dict[str, list[float]]] = {}
+    for topic, t, message in read_messages(out / "run.mcap", topics=[
+            "/truth/base", "/estimate/base", "/sensors/imu"]):
+        by_time.setdefault(round(t, 6), {})[topic] = message["orientation"]
+    ticks = [v for v in by_time.values() if len(v) == 3]
+    assert len(ticks) > 1000
+    turned = 0.0
+    for tick in ticks:
+        truth = np.array(tick["/truth/base"])
+        for topic in ("/sensors/imu", "/estimate/base"):
+            assert abs(abs(float(np.dot(truth, tick[topic]))) - 1.0) < 1e-12, topic
+    for a, b in zip(ticks, ticks[1:], strict=False):  # the pelvis does turn from tick to tick
+        turned = max(turned, 1.0 - abs(float(np.dot(a["/truth/base"], b["/truth/base"]))))
+    assert turned > 1e-10
 
 
 def test_point_targets_are_the_model_the_joint_commands_describe(
@@ -104,3 +128,53 @@ def test_controller_never_imports_the_emulator() -> None:
                 names = [node.module]
             for name in names:
                 assert not name.startswith(("pybullet", "contactplan.emulator")), (path, name)
+
+
+def test_estimate_command_reruns_the_estimator_on_the_logged_sensors(
+        run_dir: tuple[Path, dict, int]) -> None:
+    """`contactplan estimate` with the task's own settings reproduces the logged estimate to
+    the bit (the log holds everything the estimator read, stamped at its instant); a changed
+    setting gives another estimate, judged against the logged truth."""
+    from contactplan.analysis.reestimate import reestimate
+
+    out, summary, _ = run_dir
+    same = reestimate(out / "run.mcap")
+    assert same.rms == pytest.approx(same.logged_rms, rel=1e-12, abs=1e-15)
+    assert same.max == pytest.approx(same.logged_max, rel=1e-12, abs=1e-15)
+    assert same.rms == pytest.approx(summary["estimator_rms"], rel=1e-9)
+    logged = {round(t, 6): m["position"] for _, t, m in
+              read_messages(out / "run.mcap", topics=["/estimate/base"])}
+    truth = {round(t, 6): m["position"] for _, t, m in
+             read_messages(out / "run.mcap", topics=["/truth/base"])}
+    k = len(same.t) // 2
+    t = round(float(same.t[k]), 6)
+    np.testing.assert_array_equal(same.error[k], np.subtract(logged[t], truth[t]))
+    other = reestimate(out / "run.mcap", {"reference_force_fraction": 0.2})
+    assert other.settings["reference_force_fraction"] == 0.2
+    assert other.rms != same.rms
+
+    result = CliRunner().invoke(app, ["estimate", str(out / "run.mcap"), "--set",
+                                      "reference_force_fraction=0.2", "--json"])
+    assert result.exit_code == 0, result.output
+    assert json.loads(result.stdout)["rms"] == pytest.approx(other.rms)
+
+
+@pytest.mark.parametrize("args, message", [
+    (["--set", "no_such_setting=1"], "unknown estimator setting"),
+    (["--set", "reference_force_fraction=-1"], "reference_force_fraction"),
+    (["--set", "reference_force_fraction"], "expected key=value"),
+])
+def test_estimate_command_rejects_bad_settings(run_dir: tuple[Path, dict, int], args: list[str],
+                                               message: str) -> None:
+    out, _, _ = run_dir
+    result = CliRunner().invoke(app, ["estimate", str(out / "run.mcap"), *args])
+    assert result.exit_code == 2
+    assert message in result.output and "Traceback" not in result.output
+
+
+def test_estimate_command_names_a_file_that_is_not_a_run_log(tmp_path: Path) -> None:
+    bogus = tmp_path / "run.mcap"
+    bogus.write_text("not a log")
+    for path in (bogus, tmp_path / "missing.mcap"):
+        result = CliRunner().invoke(app, ["estimate", str(path)])
+        assert result.exit_code == 2 and str(path) in result.output, result.output

@@ -108,6 +108,15 @@ def tick_messages(k: int) -> list[Logged]:
                 ]
             },
         ),
+        (
+            "/sensors/imu",
+            t,
+            {
+                "orientation": [0.0, 0.0, math.sin(0.05 * t), math.cos(0.05 * t)],
+                "angular_velocity": [0.0, 0.0, 0.1],
+                "linear_acceleration": [0.02, -0.01, 9.81],
+            },
+        ),
     ]
     if k % 10 == 0:
         out.append(

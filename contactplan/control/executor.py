@@ -39,7 +39,7 @@ class TickRecord:
     """One tick's controller state, for logging."""
 
     time: float
-    sensors: SensorData
+    sensors: SensorData  # read at `time`: what this tick's estimate and servo law used
     estimate: BaseEstimate
     reference: Reference
     theta_d: np.ndarray
@@ -188,6 +188,7 @@ class Executor:
         ticks = 0
         while True:
             now = sensors.time
+            measured = sensors  # this tick's reading: the estimate and the servo use it
             t0 = time.perf_counter()
             estimate = self.estimator.update(sensors)
             self.reference.foot_forces = self.estimator.upward_forces()
@@ -238,7 +239,7 @@ class Executor:
             if ticks == 0:
                 events = self.fsm.events[:1] + events  # the first phase's enter event
             if self.observer is not None:
-                self.observer(TickRecord(now, sensors, estimate, reference, theta_d, thetadot_d,
+                self.observer(TickRecord(now, measured, estimate, reference, theta_d, thetadot_d,
                                          tau_d, command, support_names, events,
                                          self.fsm.segment.kind, self.qp.q, hard))
             if self.profile:

@@ -332,6 +332,23 @@ FOOT_FT = TopicSchema(
     ),
 )
 
+IMU = TopicSchema(
+    "contactplan.Imu",
+    _root(
+        _object(
+            "contactplan.Imu",
+            "Pelvis IMU as the controller read it (noise and bias included)",
+            {
+                "orientation": _vector(4, "pelvis orientation in the world, [qx, qy, qz, qw]"),
+                "angular_velocity": _vector(3, "angular velocity, pelvis frame [rad/s]"),
+                "linear_acceleration": _vector(
+                    3, "proper acceleration (gravity included), pelvis frame [m/s^2]"
+                ),
+            },
+        )
+    ),
+)
+
 PHASE_EVENTS = ("enter", "exit", "abort")
 
 PHASE = TopicSchema(
@@ -385,6 +402,7 @@ TOPICS: dict[str, TopicSchema] = {
     "/joint_commands": JOINT_COMMAND,
     "/contacts/truth": CONTACTS,
     "/sensors/foot_ft": FOOT_FT,
+    "/sensors/imu": IMU,
     "/phase": PHASE,
     "/log": LOG,
     "/tf": FRAME_TRANSFORMS,
