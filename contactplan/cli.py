@@ -339,10 +339,19 @@ def estimate(
                      "e.g. --set reference_force_fraction=0.5"),
     ] = None,
     as_json: Annotated[bool, typer.Option("--json", help="print the result as JSON")] = False,
+    plot_path: Annotated[
+        Path | None, typer.Option("--plot", help="also draw the errors over time to this PNG")
+    ] = None,
 ) -> None:
     """Re-run the pelvis estimator on a run's logged sensors with other settings; its error
     against the logged truth (open loop: minutes of simulation in seconds)."""
-    from contactplan.analysis.reestimate import Reestimate, parse_settings, reestimate, report
+    from contactplan.analysis.reestimate import (
+        Reestimate,
+        parse_settings,
+        plot,
+        reestimate,
+        report,
+    )
     from contactplan.analysis.rundata import NotARunLog
 
     def work() -> Reestimate:
@@ -355,6 +364,9 @@ def estimate(
 
     overrides: dict[str, object] = {}
     result = guarded(work)
+    if plot_path is not None:
+        written = guarded(lambda: plot(result, plot_path))
+        typer.echo(f"figure {written}", err=True)
     if as_json:
         typer.echo(json.dumps(result.as_dict(), indent=2))
     else:

@@ -153,10 +153,13 @@ def test_estimate_command_reruns_the_estimator_on_the_logged_sensors(
     assert other.settings["reference_force_fraction"] == 0.2
     assert other.rms != same.rms
 
+    figure = out / "estimate.png"
     result = CliRunner().invoke(app, ["estimate", str(out / "run.mcap"), "--set",
-                                      "reference_force_fraction=0.2", "--json"])
+                                      "reference_force_fraction=0.2", "--json", "--plot",
+                                      str(figure)])
     assert result.exit_code == 0, result.output
     assert json.loads(result.stdout)["rms"] == pytest.approx(other.rms)
+    assert figure.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
 @pytest.mark.parametrize("args, message", [

@@ -62,9 +62,10 @@ class Reestimate:
     phases: list[PhaseError] = field(default_factory=list)
     t: np.ndarray = field(default_factory=lambda: np.zeros(0), repr=False)
     error: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)), repr=False)
+    logged_error: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)), repr=False)
 
     def as_dict(self) -> dict[str, Any]:
-        out = {k: v for k, v in self.__dict__.items() if k not in ("t", "error")}
+        out = {k: v for k, v in self.__dict__.items() if k not in ("t", "error", "logged_error")}
         out["phases"] = [p.__dict__ for p in self.phases]
         return out
 
@@ -202,7 +203,7 @@ def reestimate(path: str | Path, overrides: Mapping[str, Any] | None = None) -> 
         logged_rms=float(np.sqrt(np.mean(logged_norm**2))), logged_max=float(logged_norm.max()),
         reference_share={str(n): float(c) / len(refs) for n, c in zip(names, counts,
                                                                        strict=True)},
-        phases=phases, t=np.asarray(t_out), error=error)
+        phases=phases, t=np.asarray(t_out), error=error, logged_error=logged_error)
 
 
 def report(result: Reestimate, overrides: Mapping[str, Any]) -> list[str]:
@@ -224,3 +225,28 @@ def report(result: Reestimate, overrides: Mapping[str, Any]) -> list[str]:
     lines.append("  (open loop: the robot's motion is the logged one; confirm a setting with "
                  "a run)")
     return lines
+
+
+def plot(result: Reestimate, path: Path) -> Path:
+    """PNG: each axis of the re-run estimate's error and of the logged one, phases marked."""
+    from contactplan.analysis.plots import _figure, _save, _stride, phase_lines
+
+    fig = _figure(9.0, 7.0)
+    axes = list(fig.subplots(3, 1, sharex=True))
+    for values, name, style in ((result.logged_error, "as logged", {"color": "0.55"}),
+                                (result.error, "re-run", {"color": "tab:blue"})):
+        t, v = _stride(result.t, values * 100.0)
+        for i, ax in enumerate(axes):
+            ax.plot(t, v[:, i], label=name, lw=1.0, **style)
+    for ax, axis in zip(axes, "xyz", strict=True):
+        ax.set_ylabel(f"estimate - truth, {axis} [cm]")
+        ax.grid(alpha=0.3)
+    axes[0].legend(loc="best", fontsize=8)
+    axes[-1].set_xlabel("simulated time [s]")
+    ends = [p.start_s for p in result.phases[1:]] + [float(result.t[-1])]
+    phase_lines(axes, [{"phase": p.phase, "start_s": p.start_s, "end_s": end, "result": "exit"}
+                       for p, end in zip(result.phases, ends, strict=True)])
+    fig.suptitle(f"Pelvis estimate error: re-run {result.rms * 100:.2f} cm RMS, "
+                 f"as logged {result.logged_rms * 100:.2f} cm RMS", fontsize=10)
+    fig.tight_layout()
+    return _save(fig, path)
