@@ -466,12 +466,16 @@ def test_slip_ratio_leaves_the_pelvis_reference_and_unslipping_feet_alone(
     cases = [
         ({"r_foot": (0.1, 0.6), "l_foot": (0.0, 0.3)}, "r_foot"),  # no slip
         ({"r_foot": (0.03, 0.04), "l_foot": (0.02, 0.02)}, PELVIS),  # seated: paper's pelvis
-        ({"r_foot": (0.5, 0.6), "l_foot": (0.03, 0.03)}, "imu"),  # the other under 5 % W
+        ({"r_foot": (0.5, 0.6), "l_foot": (0.03, 0.03)}, "r_foot"),  # no other: no coast
     ]
     for forces, expected in cases:
         estimator = PelvisEstimator(robot, EstimatorSpec(slip_ratio=0.7), DT)
         estimator.reset(q0)
         assert estimator.update(_pushed_feet(oracle, 0.0, forces)).reference_point == expected
+    coasting = PelvisEstimator(robot, EstimatorSpec(slip_ratio=0.7, max_coast=0.1), DT)
+    coasting.reset(q0)
+    sliding = {"r_foot": (0.5, 0.6), "l_foot": (0.03, 0.03)}  # the other under 5 % W
+    assert coasting.update(_pushed_feet(oracle, 0.0, sliding)).reference_point == "imu"
 
 
 def test_update_time(robot: RobotModel, spec: RobotSpec) -> None:

@@ -276,7 +276,8 @@ class PelvisEstimator:
 
     def _avoid_slipping(self, choice: str) -> str:
         """The paper's choice unless that foot slides: then the most loaded foot that does
-        not, and with none, the IMU alone for up to `max_coast` (then the choice again).
+        not, and with none, the IMU alone for up to `max_coast` (then the choice again; by
+        default 0: at once).
 
         A foot slides when its horizontal force reaches the friction limit; `slip_ratio`,
         set a little below the friction coefficient, marks the feet that are there (world

@@ -406,9 +406,10 @@ class EstimatorSpec(Spec):
         "the feet stand on",
     )
     max_coast: NonNegative = Field(
-        0.5,
+        0.0,
         description="with slip_ratio set, while every loaded foot slides the estimate runs on "
-        "the IMU alone for at most this long [s], then takes the most loaded foot again",
+        "the IMU alone for at most this long [s], then takes the paper's choice again (0: "
+        "never; an accelerometer bias drifts the estimate, and the drift stays)",
     )
     foot_point: Literal["toe", "center_of_pressure"] = Field(
         "toe",
