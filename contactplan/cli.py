@@ -332,7 +332,9 @@ def replay(
 
 @app.command()
 def estimate(
-    run_log: Annotated[Path, typer.Argument(help="run log (run.mcap)", show_default=False)],
+    run_logs: Annotated[list[Path], typer.Argument(
+        help="run log(s) (run.mcap); several, e.g. a campaign's trials, get one row each",
+        show_default=False)],
     settings: Annotated[
         list[str] | None,
         typer.Option("--set", help="estimator setting to change, key=value (repeatable), "
@@ -340,7 +342,12 @@ def estimate(
     ] = None,
     as_json: Annotated[bool, typer.Option("--json", help="print the result as JSON")] = False,
     plot_path: Annotated[
-        Path | None, typer.Option("--plot", help="also draw the errors over time to this PNG")
+        Path | None, typer.Option("--plot", help="also draw the errors over time to this PNG "
+                                  "(one log)")
+    ] = None,
+    workers: Annotated[
+        int | None, typer.Option("-j", "--workers", help="processes for several logs "
+                                 "(default: all cores)")
     ] = None,
 ) -> None:
     """Re-run the pelvis estimator on a run's logged sensors with other settings; its error
@@ -349,28 +356,37 @@ def estimate(
         Reestimate,
         parse_settings,
         plot,
-        reestimate,
+        reestimate_many,
         report,
+        report_many,
     )
     from contactplan.analysis.rundata import NotARunLog
 
-    def work() -> Reestimate:
+    if plot_path is not None and len(run_logs) > 1:
+        typer.echo("error: --plot draws one log; give one run log with it", err=True)
+        raise typer.Exit(code=2)
+
+    def work() -> list[Reestimate]:
         try:
             overrides.update(parse_settings(settings or []))
-            return reestimate(run_log, overrides)
+            return reestimate_many(run_logs, overrides, workers)
         except (NotARunLog, ValueError) as exc:  # a bad log or setting: the user's to fix
             typer.echo(f"error: {exc}", err=True)
             raise typer.Exit(code=2) from None
 
     overrides: dict[str, object] = {}
-    result = guarded(work)
+    results = guarded(work)
     if plot_path is not None:
-        written = guarded(lambda: plot(result, plot_path))
+        written = guarded(lambda: plot(results[0], plot_path))
         typer.echo(f"figure {written}", err=True)
     if as_json:
-        typer.echo(json.dumps(result.as_dict(), indent=2))
+        documents = [dict(r.as_dict(), log=str(p)) for p, r in zip(run_logs, results,
+                                                                    strict=True)]
+        typer.echo(json.dumps(documents[0] if len(documents) == 1 else documents, indent=2))
     else:
-        for line in report(result, overrides):
+        lines = report(results[0], overrides) if len(results) == 1 else report_many(
+            results, run_logs, overrides)
+        for line in lines:
             typer.echo(line)
 
 

@@ -162,6 +162,28 @@ def test_estimate_command_reruns_the_estimator_on_the_logged_sensors(
     assert figure.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
+def test_estimate_command_judges_a_setting_over_several_logs(
+        run_dir: tuple[Path, dict, int]) -> None:
+    """Several logs (a campaign's trials): one row each, re-run in worker processes, the same
+    numbers as one log alone; --plot takes one log only."""
+    from contactplan.analysis.reestimate import reestimate
+
+    out, _, _ = run_dir
+    log = str(out / "run.mcap")
+    alone = reestimate(log, {"reference_force_fraction": 0.2})
+    result = CliRunner().invoke(app, ["estimate", log, log, "--set",
+                                      "reference_force_fraction=0.2", "--json", "-j", "2"])
+    assert result.exit_code == 0, result.output
+    rows = json.loads(result.stdout)
+    assert [row["log"] for row in rows] == [log, log]
+    assert [row["rms"] for row in rows] == [alone.rms, alone.rms]
+    text = CliRunner().invoke(app, ["estimate", log, log, "-j", "1"])
+    assert text.exit_code == 0 and "re-run on 2 logs" in text.stdout
+    assert text.stdout.count("run.mcap") == 2
+    plot = CliRunner().invoke(app, ["estimate", log, log, "--plot", str(out / "x.png")])
+    assert plot.exit_code == 2 and "one log" in plot.output
+
+
 @pytest.mark.parametrize("args, message", [
     (["--set", "no_such_setting=1"], "unknown estimator setting"),
     (["--set", "reference_force_fraction=-1"], "reference_force_fraction"),

@@ -14,8 +14,11 @@ the log alone is enough.
 from __future__ import annotations
 
 import json
+import multiprocessing
+import os
 import tempfile
-from collections.abc import Iterable, Mapping
+from collections.abc import Iterable, Mapping, Sequence
+from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -204,6 +207,37 @@ def reestimate(path: str | Path, overrides: Mapping[str, Any] | None = None) -> 
         reference_share={str(n): float(c) / len(refs) for n, c in zip(names, counts,
                                                                        strict=True)},
         phases=phases, t=np.asarray(t_out), error=error, logged_error=logged_error)
+
+
+def reestimate_many(paths: Sequence[str | Path], overrides: Mapping[str, Any] | None = None,
+                    workers: int | None = None) -> list[Reestimate]:
+    """`reestimate` of each log (e.g. every trial of a campaign), in parallel processes: a
+    setting that helps one run can hurt others, so settings are judged over many."""
+    workers = max(1, min(len(paths), workers or os.cpu_count() or 1))
+    if workers == 1:
+        return [reestimate(path, overrides) for path in paths]
+    with ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn")) as pool:
+        return list(pool.map(reestimate, paths, [dict(overrides or {})] * len(paths)))
+
+
+def report_many(results: Sequence[Reestimate], paths: Sequence[str | Path],
+                overrides: Mapping[str, Any]) -> list[str]:
+    """The text `contactplan estimate` prints for several logs: one row each, and the mean."""
+    changed = ", ".join(f"{k}={v}" for k, v in overrides.items()) or "none (the task's own)"
+    lines = [f"estimator re-run on {len(results)} logs, changed settings: {changed}",
+             f"  {'log':<44}{'RMS cm':>8}{'logged':>8}{'max cm':>8}{'logged':>8}"]
+    for path, r in zip(paths, results, strict=True):
+        name = str(path) if len(str(path)) <= 43 else "..." + str(path)[-40:]
+        lines.append(f"  {name:<44}{r.rms * 100:8.2f}{r.logged_rms * 100:8.2f}"
+                     f"{r.max * 100:8.2f}{r.logged_max * 100:8.2f}")
+    better = sum(r.rms < r.logged_rms for r in results)
+    lines.append(f"  {'mean':<44}{np.mean([r.rms for r in results]) * 100:8.2f}"
+                 f"{np.mean([r.logged_rms for r in results]) * 100:8.2f}"
+                 f"{np.mean([r.max for r in results]) * 100:8.2f}"
+                 f"{np.mean([r.logged_max for r in results]) * 100:8.2f}")
+    lines.append(f"  lower RMS than logged on {better} of {len(results)} logs (open loop: "
+                 "confirm a setting with runs)")
+    return lines
 
 
 def report(result: Reestimate, overrides: Mapping[str, Any]) -> list[str]:
