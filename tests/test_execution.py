@@ -203,3 +203,22 @@ def test_estimate_command_names_a_file_that_is_not_a_run_log(tmp_path: Path) -> 
     for path in (bogus, tmp_path / "missing.mcap"):
         result = CliRunner().invoke(app, ["estimate", str(path)])
         assert result.exit_code == 2 and str(path) in result.output, result.output
+
+
+def test_estimate_command_says_when_a_log_lacks_the_imu(run_dir: tuple[Path, dict, int],
+                                                        tmp_path: Path) -> None:
+    """A log written before /sensors/imu was logged cannot be re-run: exit 2, and why."""
+    from contactplan.log import read_attachments
+    from contactplan.log.writer import RunLogger
+
+    out, _, _ = run_dir
+    old = tmp_path / "old.mcap"
+    with RunLogger(old) as logger:
+        for a in read_attachments(out / "run.mcap"):
+            logger.attach(a.name, a.data, a.media_type)
+        for topic, t, message in read_messages(out / "run.mcap"):
+            if topic != "/sensors/imu" and t < 0.5:
+                logger.log(topic, t, message)
+    result = CliRunner().invoke(app, ["estimate", str(old)])
+    assert result.exit_code == 2, result.output
+    assert "/sensors/imu" in result.output and "Traceback" not in result.output
