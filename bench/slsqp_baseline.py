@@ -197,11 +197,13 @@ class SlsqpBaseline:
             intrusion = joint_limit_intrusion(robot, point.q, costs.joint_margin)
             grad_v[6:] -= 2 * costs.joint_margin_weight * intrusion
         if opt.spheres is not None and costs.collision_weight > 0:
-            distance, normal, rows = opt._collisions(problem, costs.collision_margin)
+            # the optimizer's deficits (distance minus the margin, or minus the resting
+            # margin for a link resting on its contact's body), as the cost squares them
+            deficit, normal, rows = opt._collisions(problem, costs.collision_margin)
             if len(rows):
                 positions = sphere_positions(robot, opt.spheres)
                 jac = sphere_jacobians(robot, opt.spheres, positions, rows)
-                slope = 2 * costs.collision_weight * (distance - costs.collision_margin)
+                slope = 2 * costs.collision_weight * deficit
                 grad_v += np.einsum("n,ni,niv->v", slope, normal, jac)
         grad_f = np.zeros_like(point.forces)
         k = 0
