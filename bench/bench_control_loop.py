@@ -57,7 +57,7 @@ from contactplan.control.reference import planned_poses
 from contactplan.emulator.emulator import Emulator
 from contactplan.log.writer import RunLogger
 from contactplan.model.robot import RobotModel
-from contactplan.plan.planfile import read_plan_for
+from contactplan.plan.planfile import read_plan_for, start_configuration
 from contactplan.run import _Recorder, build_executor
 from contactplan.spec.project import LoadedTask, load_task
 
@@ -171,8 +171,7 @@ def run_executor(
     profile lists the executor's own functions rather than the timing wrappers.
     """
     robot = RobotModel(loaded.urdf_path, loaded.robot)
-    poses, _ = planned_poses(plan, robot, loaded.task)
-    emulator = new_emulator(loaded, poses[0].q)
+    emulator = new_emulator(loaded, np.asarray(start_configuration(plan), dtype=float))
     with emulator:
         logger = RunLogger(log_dir / "run.mcap") if log_dir is not None else None
         recorder = _Recorder(logger, emulator, robot) if logger is not None else None

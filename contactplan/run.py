@@ -25,6 +25,7 @@ from contactplan.emulator.faults import Faults
 from contactplan.log.writer import RunLogger
 from contactplan.model.environment import Environment
 from contactplan.model.robot import RobotModel
+from contactplan.plan.planfile import start_configuration
 from contactplan.spec.project import LoadedTask
 
 TF_PERIOD = 20  # ticks: /tf at 50 Hz
@@ -217,10 +218,10 @@ def execute(loaded: LoadedTask, plan: dict[str, Any], out_dir: Path, *, gui: boo
     keeps the nominal model. `seed` seeds the emulator's sensor noise.
     """
     robot = RobotModel(loaded.urdf_path, loaded.robot)
-    poses, _ = planned_poses(plan, robot, loaded.task)
+    q0 = np.asarray(start_configuration(plan), dtype=float)
     inputs = OperatorInputs.load(inputs_path, robot) if inputs_path else None
     out_dir.mkdir(parents=True, exist_ok=True)
-    emulator = Emulator(loaded.robot, loaded.environment, poses[0].q, urdf=loaded.urdf_path,
+    emulator = Emulator(loaded.robot, loaded.environment, q0, urdf=loaded.urdf_path,
                         dt=loaded.task.controller.dt, gui=gui, seed=seed, faults=faults)
     started = time.perf_counter()
     with emulator, RunLogger(out_dir / "run.mcap") as logger:

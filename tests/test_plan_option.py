@@ -7,7 +7,9 @@ import subprocess
 import sys
 from pathlib import Path
 
-from contactplan.plan.planfile import PLAN_FORMAT
+import pytest
+
+from contactplan.plan.planfile import PLAN_FORMAT, start_configuration
 
 DATA = Path(__file__).parent / "data"
 
@@ -122,3 +124,13 @@ def test_moves_still_colliding_are_reported() -> None:
     assert colliding_moves(document) == [
         {"from": "a", "to": "b", "move": "a>b", "clearance": -0.04, "ends": -0.005,
          "pair": "utorso/rail", "geometry": "exact"}]
+
+
+def test_start_configuration_is_the_first_chosen_pose_and_names_a_broken_sequence() -> None:
+    plan = {"sequence": ["b/1", "c/0"], "phases": [
+        {"candidates": [{"id": "a/0", "q": [0.0]}, {"id": "b/1", "q": [1.0, 2.0]}]},
+        {"candidates": [{"id": "c/0", "q": [3.0]}]}]}
+    assert start_configuration(plan) == [1.0, 2.0]
+    plan["sequence"][0] = "x/9"
+    with pytest.raises(ValueError, match="x/9"):
+        start_configuration(plan)

@@ -33,6 +33,7 @@ from contactplan.control.hardware import SensorData
 from contactplan.log import read_attachments, read_messages
 from contactplan.log.reader import LogFormatError
 from contactplan.model.robot import RobotModel
+from contactplan.plan.planfile import start_configuration
 from contactplan.spec.robot import RobotSpec
 from contactplan.spec.task import EstimatorSpec, TaskSpec
 
@@ -147,9 +148,8 @@ def reestimate(path: str | Path, overrides: Mapping[str, Any] | None = None) -> 
         robot = RobotModel(urdf_path, robot_spec)
     if robot.joint_names != plan["joint_names"]:
         raise NotARunLog(f"{path}: the attached plan is for other joints than the URDF")
-    first = {c["id"]: c for ph in plan["phases"] for c in ph["candidates"]}[plan["sequence"][0]]
     estimator = PelvisEstimator(robot, spec, task.controller.dt)
-    estimator.reset(np.asarray(first["q"], dtype=float))
+    estimator.reset(np.asarray(start_configuration(plan), dtype=float))
 
     wanted = (*SENSOR_TOPICS, TRUTH, LOGGED)
     pending: dict[float, dict[str, dict[str, Any]]] = {}
@@ -209,6 +209,10 @@ def reestimate(path: str | Path, overrides: Mapping[str, Any] | None = None) -> 
         phases=phases, t=np.asarray(t_out), error=error, logged_error=logged_error)
 
 
+def _changed(overrides: Mapping[str, Any]) -> str:
+    return ", ".join(f"{k}={v}" for k, v in overrides.items()) or "none (the task's own)"
+
+
 def reestimate_many(paths: Sequence[str | Path], overrides: Mapping[str, Any] | None = None,
                     workers: int | None = None) -> list[Reestimate]:
     """`reestimate` of each log (e.g. every trial of a campaign), in parallel processes: a
@@ -223,8 +227,7 @@ def reestimate_many(paths: Sequence[str | Path], overrides: Mapping[str, Any] | 
 def report_many(results: Sequence[Reestimate], paths: Sequence[str | Path],
                 overrides: Mapping[str, Any]) -> list[str]:
     """The text `contactplan estimate` prints for several logs: one row each, and the mean."""
-    changed = ", ".join(f"{k}={v}" for k, v in overrides.items()) or "none (the task's own)"
-    lines = [f"estimator re-run on {len(results)} logs, changed settings: {changed}",
+    lines = [f"estimator re-run on {len(results)} logs, changed settings: {_changed(overrides)}",
              f"  {'log':<44}{'RMS cm':>8}{'logged':>8}{'max cm':>8}{'logged':>8}"]
     for path, r in zip(paths, results, strict=True):
         name = str(path) if len(str(path)) <= 43 else "..." + str(path)[-40:]
@@ -242,9 +245,8 @@ def report_many(results: Sequence[Reestimate], paths: Sequence[str | Path],
 
 def report(result: Reestimate, overrides: Mapping[str, Any]) -> list[str]:
     """The text `contactplan estimate` prints."""
-    changed = ", ".join(f"{k}={v}" for k, v in overrides.items()) or "none (the task's own)"
     lines = [
-        f"estimator re-run on {result.ticks} ticks, changed settings: {changed}",
+        f"estimator re-run on {result.ticks} ticks, changed settings: {_changed(overrides)}",
         f"  error against truth  {result.rms * 100:.2f} cm RMS, {result.max * 100:.2f} cm max"
         f"   (as logged: {result.logged_rms * 100:.2f} cm RMS, "
         f"{result.logged_max * 100:.2f} cm max)",

@@ -111,6 +111,16 @@ def cached_plan_path(loaded: LoadedTask) -> Path:
 MOVE_DEPTH_TOLERANCE = 0.005  # m a move may go deeper than its end poses before it is reported
 
 
+def start_configuration(document: dict[str, Any]) -> list[float]:
+    """The configuration a run starts from: the chosen pose of the first phase (`q`)."""
+    first = document["sequence"][0]
+    for phase in document["phases"]:
+        for candidate in phase["candidates"]:
+            if candidate["id"] == first:
+                return list(candidate["q"])
+    raise ValueError(f"plan: the sequence's first pose '{first}' is not among the candidates")
+
+
 def colliding_moves(document: dict[str, Any]) -> list[dict[str, Any]]:
     """The body moves of the chosen sequence that pass into the environment deeper than their
     two end poses already are (by MOVE_DEPTH_TOLERANCE). Measured with the exact geometry
