@@ -22,6 +22,12 @@ with the current code; it reports the ratios of wall and CPU times, both codes' 
 whether both give the same plan (every field but timings), candidates and sequence. The
 baseline's code must accept the task file (a revision older than a spec field the task uses
 cannot load it).
+
+``--planner KEY=VALUE`` (repeatable) plans a temporary copy of the task with that setting of
+its ``planner:`` section changed, e.g. the car egress, whose file pins the optimizer its run
+was validated with, with the engine's defaults (``--planner warm_start=true --planner
+exact_hinges=true --planner cost_tolerance=1e-6``); ``--baseline`` still plans the task as
+its file is, so ``--baseline HEAD`` measures those settings against the file's in one run.
 """
 
 from __future__ import annotations
@@ -62,24 +68,41 @@ def default_task() -> Path:
     return car if car.exists() else ROOT / "tests" / "data" / "squat_task.yaml"
 
 
-def with_samples(task: Path, samples: int | None, directory: Path) -> Path:
-    """A copy of the task in `directory` with every sampled region drawing `samples` points.
+def with_samples(task: Path, samples: int | None, directory: Path,
+                 planner: dict[str, Any] | None = None) -> Path:
+    """A copy of the task in `directory` with every sampled region drawing `samples` points
+    and the `planner` section's settings changed (the task itself when neither is given).
 
     Lets the small test task stand for a realistic candidate count (a 5-candidate plan says
-    nothing about parallel speed-up). Robot and environment paths are made absolute.
+    nothing about parallel speed-up), and one task be planned with other optimizer settings
+    than its file pins. Robot and environment paths are made absolute.
     """
-    if samples is None:
+    if samples is None and not planner:
         return task
     document = yaml.safe_load(task.read_text())
     for key in ("robot", "environment"):
         document[key] = str((task.parent / document[key]).resolve())
-    for phase in document["phases"]:
-        for contact in phase["contacts"]:
-            if contact.get("region") is not None:
-                contact["region"]["samples"] = samples
-    copy = directory / f"{task.stem}_{samples}_samples.yaml"
+    if samples is not None:
+        for phase in document["phases"]:
+            for contact in phase["contacts"]:
+                if contact.get("region") is not None:
+                    contact["region"]["samples"] = samples
+    if planner:
+        document["planner"] = {**document.get("planner", {}), **planner}
+    copy = directory / f"{task.stem}_{samples}_samples_{len(planner or {})}_settings.yaml"
     copy.write_text(yaml.safe_dump(document, sort_keys=False))
     return copy
+
+
+def planner_settings(items: list[str]) -> dict[str, Any]:
+    """`--planner KEY=VALUE` items as a `planner:` mapping (values read as YAML)."""
+    out = {}
+    for item in items:
+        key, sep, value = item.partition("=")
+        if not sep or not key.strip():
+            raise SystemExit(f"--planner wants KEY=VALUE, got {item!r}")
+        out[key.strip()] = yaml.safe_load(value)
+    return out
 
 
 def _strip_timing(document: dict[str, Any]) -> dict[str, Any]:
@@ -257,7 +280,8 @@ def profile_plan(task: Path, top: int) -> None:
 def report_baseline(revision: str, runs: dict[int, list[PlanRun]],
                     baseline: dict[int, list[PlanRun]]) -> None:
     """Baseline revision vs the current code, best runs per worker count."""
-    print(f"\nbaseline: the code of {revision}, same task file, interleaved with the runs above")
+    print(f"\nbaseline: the code of {revision}, the task file as it is, interleaved with the "
+          "runs above")
     print(
         f"{'workers':>7} {'baseline s':>11} {'current s':>10} {'speed-up':>9} "
         f"{'baseline CPU s':>15} {'current CPU s':>14} {'CPU ratio':>10}"
@@ -299,6 +323,14 @@ def main() -> None:
         default=None,
         help="override every sampled region's sample count (a temporary copy)",
     )
+    parser.add_argument(
+        "--planner",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="plan with this `planner:` setting of the task file changed, e.g. "
+        "warm_start=false (repeatable; a temporary copy; `--baseline` plans the task as it is)",
+    )
     parser.add_argument("--skip-plan", action="store_true")
     parser.add_argument("--skip-value-iteration", action="store_true")
     parser.add_argument("--profile", action="store_true", help="cProfile one serial plan")
@@ -319,7 +351,9 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as directory:
         task = args.task or default_task()
         args.reference_task = task.stem == "car_egress"
-        run(args, with_samples(task, args.samples, Path(directory)))
+        settings = planner_settings(args.planner)
+        args.baseline_task = with_samples(task, args.samples, Path(directory))
+        run(args, with_samples(task, args.samples, Path(directory), settings))
 
 
 def run(args: argparse.Namespace, task: Path) -> None:
@@ -349,7 +383,8 @@ def run(args: argparse.Namespace, task: Path) -> None:
                 same &= clean == reference
                 if code is not None:
                     out = scratch / f"baseline_{workers}.json"
-                    baseline[workers].append(plan_in_subprocess(code, task, workers, out))
+                    baseline[workers].append(plan_in_subprocess(code, args.baseline_task,
+                                                                workers, out))
         first = runs[args.workers[0]][0]
         feasible = all(r.feasible for rs in runs.values() for r in rs)
         n, solving = candidate_time(first.document)

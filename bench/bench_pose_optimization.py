@@ -20,7 +20,10 @@ BLAS threads default to 1 (``OPENBLAS_NUM_THREADS`` etc., set before numpy loads
 dense linear algebra would otherwise start OpenBLAS threads that keep spinning after it
 returns and, on a 2-core machine, slow it and the next solve of ours 2-5x (measured; our
 optimizer alone is not affected). Export the variables to override. ``--samples N`` solves a
-temporary copy of the task whose sampled regions draw N points each.
+temporary copy of the task whose sampled regions draw N points each; ``--planner KEY=VALUE``
+one whose ``planner:`` setting KEY is VALUE (the car egress pins the optimizer its run was
+validated with; ``--planner exact_hinges=true --planner cost_tolerance=1e-6`` measures the
+engine's defaults on its poses).
 """
 
 from __future__ import annotations
@@ -48,7 +51,7 @@ import placo  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from bench_plan import default_task, with_samples  # noqa: E402
+from bench_plan import default_task, planner_settings, with_samples  # noqa: E402
 from drake_baseline import SnoptBaseline, drake_available  # noqa: E402
 from slsqp_baseline import BaselineResult, SlsqpBaseline, independent_base_residual  # noqa: E402
 
@@ -273,6 +276,14 @@ def main() -> None:
         help="override every sampled region's sample count (a temporary copy)",
     )
     parser.add_argument(
+        "--planner",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="solve with this `planner:` setting of the task file changed, e.g. "
+        "exact_hinges=true (repeatable; a temporary copy)",
+    )
+    parser.add_argument(
         "--snopt-tol", type=float, default=1e-6, help="SNOPT major feasibility/optimality tol"
     )
     parser.add_argument(
@@ -290,7 +301,8 @@ def main() -> None:
     load_start = os.getloadavg()[0]
 
     with tempfile.TemporaryDirectory() as directory:
-        loaded = load_task(with_samples(task, args.samples, Path(directory)))
+        loaded = load_task(with_samples(task, args.samples, Path(directory),
+                                        planner_settings(args.planner)))
     ctx = Context.from_task(loaded)
     problems = select_problems(ctx, args.phase, args.count)
     if not problems:

@@ -291,6 +291,14 @@ controller:
 # the body lags a large move by up to ~15 cm; crouched over the bar, the plan itself tilts
 # the pelvis by up to ~0.65 rad (moving right), so a fall is a tilt well beyond that
 abort: {tracking_error_above: 0.25, tilt_above: 0.9}
+# The pose optimizer this behaviour's execution was tuned and validated on (every candidate
+# from its nominal pose, Gauss-Newton hinge rows, run to the step tolerance). The engine's
+# defaults (warm starts, exact hinges, a cost-window stop) converge every candidate and plan
+# in ~13 s instead of ~15 s with a lower total cost, but their sequences have not yet been
+# executed successfully on the emulator: each falls in the move under the rail, like the
+# randomized trials (docs/environment-polaris-ranger.md, "Session 18"). Delete these three
+# lines to plan with the defaults.
+planner: {warm_start: false, exact_hinges: false, cost_tolerance: 0.0}
 success:
   final_contacts: {l_foot: platform.top, r_foot: platform.top}
   only_final_contacts: true

@@ -8,6 +8,7 @@ derived by hand or by an exact 1-D search over the one-parameter family of solut
 from __future__ import annotations
 
 import itertools
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -430,3 +431,25 @@ def test_a_stance_infeasible_by_a_hair_is_balanced_within_the_slack(d, slack, he
         np.testing.assert_allclose(sol.forces[[0, 1], 2].sum(), mass * GRAVITY, rtol=1e-6)
         np.testing.assert_allclose(sol.forces[[2, 3], 2], 0.0, atol=1e-6)
         assert sol.ratio == pytest.approx(sol.forces[:, 2].max() / 1e3, rel=1e-6)
+
+
+def test_a_degenerate_stance_the_simplex_leaves_undecided_is_still_judged() -> None:
+    """A car-egress `lean_out` pose (both soles' corner forces at their lower bounds, a hair
+    from balance) on which HiGHS's dual simplex ended with model status "Unknown": the judge
+    then called a balanced pose unbalanced. The interior-point method decides it; the
+    borderline rule then balances it within the slack."""
+    data = np.load(Path(__file__).parent / "data" / "degenerate_stance_lp.npz")
+    boxes = ContactBoxes(data["normal"], data["tangent1"], data["tangent2"], data["mu"],
+                         data["f_max"], data["f_min"])
+    solution = min_torque_ratio(data["base_map"], data["base_gravity"], data["joint_map"],
+                                data["joint_gravity"], data["effort"], boxes,
+                                equilibrium_slack=0.1)
+    assert solution.status == "optimal"
+    assert solution.residual < 0.1 and solution.ratio < 1.0
+    # recomputed here: the forces balance the base to the slack and stay in their boxes
+    f = solution.forces
+    assert np.abs(data["base_map"] @ f.ravel() - data["base_gravity"]).sum() < 0.1
+    normal = np.einsum("ij,ij->i", f, data["normal"])
+    assert np.all(normal >= data["f_min"] - 1e-9) and np.all(normal <= data["f_max"] + 1e-9)
+    for t in (data["tangent1"], data["tangent2"]):
+        assert np.all(np.abs(np.einsum("ij,ij->i", f, t)) <= data["mu"] * normal + 1e-9)

@@ -94,8 +94,7 @@ class EditSession:
         self.nominal_index = nominal
         self.robot = RobotModel(loaded.urdf_path, loaded.robot)
         self.env = Environment.from_spec(loaded.environment)
-        settings = PostureSettings(max_iterations=loaded.task.planner.max_iterations,
-                                   contact_tolerance=loaded.task.planner.contact_tolerance)
+        settings = PostureSettings.from_spec(loaded.task.planner)
         optimizer = PostureOptimizer(self.robot, self.env, robot_spheres(self.robot), settings)
         self.context = Context(loaded, self.robot, self.env, optimizer)
         self._read_file(loaded)

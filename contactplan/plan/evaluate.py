@@ -67,8 +67,7 @@ class Context:
     def from_task(cls, loaded: LoadedTask) -> Context:
         robot = RobotModel(loaded.urdf_path, loaded.robot)
         env = Environment.from_spec(loaded.environment)
-        settings = PostureSettings(max_iterations=loaded.task.planner.max_iterations,
-                                   contact_tolerance=loaded.task.planner.contact_tolerance)
+        settings = PostureSettings.from_spec(loaded.task.planner)
         optimizer = PostureOptimizer(robot, env, robot_spheres(robot), settings)
         return cls(loaded, robot, env, optimizer)
 
@@ -82,6 +81,10 @@ def init_worker(task_path: str) -> None:
     _CONTEXT = Context.from_task(load_task(Path(task_path)))
 
 
+# where a solve starts: None (the nominal pose) or (candidate id, its solved q)
+Start = tuple[str, list[float]] | None
+
+
 def adopt_context(ctx: Context) -> None:
     """Process-pool initializer for forked workers: use the parent's models as they are.
 
@@ -93,9 +96,9 @@ def adopt_context(ctx: Context) -> None:
     _CONTEXT = ctx
 
 
-def evaluate_in_worker(descriptor: CandidateDescriptor) -> dict[str, Any]:
+def evaluate_in_worker(job: tuple[CandidateDescriptor, Start]) -> dict[str, Any]:
     assert _CONTEXT is not None, "init_worker was not called"
-    return evaluate(_CONTEXT, descriptor)
+    return evaluate(_CONTEXT, *job)
 
 
 def build_problem(ctx: Context, d: CandidateDescriptor, factors: dict[str, float]) -> PoseProblem:
@@ -162,12 +165,15 @@ def _target(contact, position: np.ndarray) -> np.ndarray:
     return position - normal * float(normal @ (position - contact.surface.origin))
 
 
-def evaluate(ctx: Context, d: CandidateDescriptor) -> dict[str, Any]:
-    """Solve one candidate, re-optimizing with the torque-limit policy when needed."""
+def evaluate(ctx: Context, d: CandidateDescriptor, start: Start = None) -> dict[str, Any]:
+    """Solve one candidate, re-optimizing with the torque-limit policy when needed.
+
+    From the nominal pose, or with `start` = (candidate id, q) from that candidate's solved
+    pose (the planner's warm start)."""
     phase = ctx.loaded.task.phases[d.phase]
     policy = phase.on_torque_limit
     problem = build_problem(ctx, d, {})
-    result = ctx.optimizer.solve(problem)
+    result = ctx.optimizer.solve(problem, None if start is None else np.asarray(start[1]))
     verdict = judge(ctx, problem, result.q)
     attempts = 0
     total_time, iterations = result.solve_time, result.iterations
@@ -215,6 +221,7 @@ def evaluate(ctx: Context, d: CandidateDescriptor) -> dict[str, Any]:
         "violations": verdict["violations"],
         "sample": problem.sample,
         "nominal": d.nominal,
+        "started_from": None if start is None else start[0],
         "contact_error": float(max(verdict["errors"], default=0.0)),
         "equilibrium_residual": float(solution.residual),
         "penetration": float(verdict["penetration"]),

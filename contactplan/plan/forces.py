@@ -25,7 +25,7 @@ from typing import Literal
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy.optimize import linprog
+from scipy.optimize import OptimizeResult, linprog
 
 from contactplan.plan import highs_lp
 
@@ -258,6 +258,20 @@ def feasible(
     )
 
 
+def _lp(c: FloatArray, a_ub: FloatArray, b_ub: FloatArray, a_eq: FloatArray, b_eq: FloatArray,
+        bounds: list[tuple[float | None, float | None]]) -> OptimizeResult:
+    """One HiGHS LP (`highs_lp.solve`, dual simplex), solved again by HiGHS's interior-point
+    method when the simplex ends neither optimal nor infeasible: on a degenerate stance
+    (every normal force of a contact at its bound, a hair from balance) the simplex has
+    stopped with model status "Unknown" where the interior point method decides (14 planned
+    poses of the reference task were called unbalanced so; presolve did not help)."""
+    res = highs_lp.solve(c, a_ub, b_ub, a_eq, b_eq, bounds, presolve=_HIGHS_OPTIONS["presolve"])
+    if res.status not in (0, 2):
+        res = linprog(c, A_ub=a_ub, b_ub=b_ub, A_eq=a_eq, b_eq=b_eq, bounds=bounds,
+                      method="highs-ipm")
+    return res
+
+
 def _closest_local(problem: _LocalProblem) -> tuple[FloatArray | None, str]:
     """Local forces in the boxes nearest equilibrium (least L1 slack on the six base rows),
     and the solver's message; None when the LP fails."""
@@ -340,8 +354,7 @@ def min_torque_ratio(
     # linprog(c, A_ub, b_ub, A_eq, b_eq, bounds, method="highs", options=_HIGHS_OPTIONS),
     # without its per-call overhead (highs_lp.py)
     b_eq = problem.b_eq
-    res = highs_lp.solve(c, a_ub, b_ub, a_eq, b_eq, bounds,
-                         presolve=_HIGHS_OPTIONS["presolve"])
+    res = _lp(c, a_ub, b_ub, a_eq, b_eq, bounds)
     if res.status == 2:
         closest, _ = _closest_local(problem)
         if closest is None:
@@ -353,8 +366,7 @@ def min_torque_ratio(
                              str(res.message))
         # infeasible by less than the slack: balance what the closest distribution balances
         b_eq = problem.g_eq @ _clip_local(closest, problem)
-        res = highs_lp.solve(c, a_ub, b_ub, a_eq, b_eq, bounds,
-                             presolve=_HIGHS_OPTIONS["presolve"])
+        res = _lp(c, a_ub, b_ub, a_eq, b_eq, bounds)
         if res.status != 0 or res.x is None:
             return _solution(forces, G, g_base, a_tau, g_j, eff, "infeasible",
                              str(res.message))
@@ -407,8 +419,7 @@ def _min_l1(
     c[0:m:3] = 1.0
     c[m + 1 :] = 1.0
     bounds = problem.normal_bounds + [(0.0, t_cap)] + [(0.0, None)] * (2 * n)
-    res = highs_lp.solve(c, a_ub2, b_ub2, a_eq2, b_eq, bounds,
-                         presolve=_HIGHS_OPTIONS["presolve"])
+    res = _lp(c, a_ub2, b_ub2, a_eq2, b_eq, bounds)
     return res.x[:m] if res.status == 0 and res.x is not None else None
 
 

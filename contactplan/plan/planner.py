@@ -25,7 +25,13 @@ from contactplan.plan.candidates import (
     nominal_configurations,
     phase_candidates,
 )
-from contactplan.plan.evaluate import Context, adopt_context, evaluate, evaluate_in_worker
+from contactplan.plan.evaluate import (
+    Context,
+    Start,
+    adopt_context,
+    evaluate,
+    evaluate_in_worker,
+)
 from contactplan.plan.graph import (
     InfeasibleSequenceError,
     NodeData,
@@ -93,37 +99,86 @@ def _pool(ctx: Context, workers: int) -> ProcessPoolExecutor:
 def _solve_all(loaded: LoadedTask, descriptors: list[CandidateDescriptor], workers: int,
                progress: Progress | None, ctx: Context | None = None,
                pool: ProcessPoolExecutor | None = None,
-               then: Callable[[CandidateDescriptor, dict[str, Any]], None] | None = None
+               then: Callable[[CandidateDescriptor, dict[str, Any]], None] | None = None,
+               starts: list[Start] | None = None, done: int = 0, total: int | None = None
                ) -> list[dict[str, Any]]:
-    """Every candidate's record, in candidate order. With a pool, `then(descriptor, record)`
-    is called as each record arrives (in order), e.g. to queue more work behind the
-    candidates."""
-    total = len(descriptors)
+    """Every candidate's record, in candidate order, each solved from its entry of `starts`
+    (default: the nominal pose). With a pool, `then(descriptor, record)` is called as each
+    record arrives (in order), e.g. to queue more work behind the candidates. Progress
+    counts from `done` of `total` (default: these candidates)."""
+    total = total or len(descriptors)
+    starts = starts or [None] * len(descriptors)
     results: list[dict[str, Any]] = []
     ctx = ctx or Context.from_task(loaded)
-    if workers <= 1 or total <= 1:
-        for i, d in enumerate(descriptors):
-            results.append(evaluate(ctx, d))
+    if workers <= 1 or len(descriptors) <= 1:
+        for i, (d, start) in enumerate(zip(descriptors, starts, strict=True)):
+            results.append(evaluate(ctx, d, start))
+            if then is not None:
+                then(d, results[-1])
             if progress:
-                progress(i + 1, total)
+                progress(done + i + 1, total)
         return results
     # One candidate per task: candidates take from 1 to 100 QP iterations, so larger chunks
     # leave one worker with a long tail; a task costs well under a millisecond of IPC.
     own = pool is None
     pool = pool or _pool(ctx, workers)
     try:
-        futures = [pool.submit(evaluate_in_worker, d) for d in descriptors]
+        futures = [pool.submit(evaluate_in_worker, job)
+                   for job in zip(descriptors, starts, strict=True)]
         for i, (d, future) in enumerate(zip(descriptors, futures, strict=True)):
             record = future.result()
             results.append(record)
             if then is not None:
                 then(d, record)
             if progress:
-                progress(i + 1, total)
+                progress(done + i + 1, total)
     finally:
         if own:
             pool.shutdown()
     return results
+
+
+def seeds(descriptors: list[CandidateDescriptor]) -> list[int | None]:
+    """Per candidate, the position (in `descriptors`) of the candidate its warm start comes
+    from: the first candidate of its phase and nominal pose (None: it is that first one, and
+    starts from the nominal pose)."""
+    first: dict[tuple[int, int], int] = {}
+    out: list[int | None] = []
+    for i, d in enumerate(descriptors):
+        key = (d.phase, d.nominal)
+        out.append(first.get(key))
+        first.setdefault(key, i)
+    return out
+
+
+def solve_candidates(loaded: LoadedTask, descriptors: list[CandidateDescriptor], workers: int,
+                     progress: Progress | None, ctx: Context,
+                     pool: ProcessPoolExecutor | None = None,
+                     then: Callable[[CandidateDescriptor, dict[str, Any]], None] | None = None
+                     ) -> list[dict[str, Any]]:
+    """Every candidate's record, in candidate order.
+
+    With the task's `planner.warm_start`, the first candidate of each phase and nominal pose
+    is solved from the nominal pose, and the others from its solution: their contacts are a
+    few centimetres apart, so they start next to their optimum (a third of the QP iterations
+    on the reference task), and the order of the two stages, not the workers, fixes every start:
+    a parallel plan stays identical to a serial one."""
+    if not loaded.task.planner.warm_start:
+        return _solve_all(loaded, descriptors, workers, progress, ctx, pool, then)
+    source = seeds(descriptors)
+    first = [i for i, s in enumerate(source) if s is None]
+    rest = [i for i, s in enumerate(source) if s is not None]
+    total = len(descriptors)
+    solved = dict(zip(first, _solve_all(loaded, [descriptors[i] for i in first], workers,
+                                        progress, ctx, pool, then, total=total), strict=True))
+    starts: list[Start] = []
+    for i in rest:
+        seed = solved[source[i]]  # type: ignore[index]
+        starts.append((seed["id"], seed["q"]))
+    solved.update(zip(rest, _solve_all(loaded, [descriptors[i] for i in rest], workers,
+                                       progress, ctx, pool, then, starts, len(first), total),
+                      strict=True))
+    return [solved[i] for i in range(total)]
 
 
 def _reason(violation: str) -> str:
@@ -175,7 +230,7 @@ def _plan(loaded: LoadedTask, ctx: Context, descriptors: list[CandidateDescripto
     # is solved: the workers go on to them without waiting for the last candidates
     pending: dict[str, Future[dict[str, Any]]] = {}
     then = None if pool is None else _support_queue(loaded, pool, pending)
-    records = _solve_all(loaded, descriptors, workers, progress, ctx, pool, then)
+    records = solve_candidates(loaded, descriptors, workers, progress, ctx, pool, then)
     by_phase: list[list[dict[str, Any]]] = [[] for _ in loaded.task.phases]
     for d, record in zip(descriptors, records, strict=True):
         by_phase[d.phase].append(record)

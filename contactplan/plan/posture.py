@@ -5,8 +5,10 @@ their targets, static equilibrium of the floating base is linear in the CoM c an
 forces f:  sum f_k = m g e_z  and  sum p_k x f_k = m g c x e_z,  so each QP keeps the
 equilibrium rows exact in f and linear in dq through the CoM Jacobian. Planar contacts
 constrain the sole frame (at most 6 independent rows, never the 12 rows of pinned corners)
-and carry their forces at the corners. Costs (orientation, nominal, hand force, hinge keep-out,
-sphere-environment collision) are Gauss-Newton soft terms.
+and carry their forces at the corners. Costs (orientation, nominal, hand force) are
+Gauss-Newton soft terms; the one-sided ones (hinge keep-out, joint margin, sphere-environment
+collision) are hinges of their linearization, exact in the QP through slack variables, for
+the rows within a band of their kink.
 """
 
 from __future__ import annotations
@@ -30,6 +32,7 @@ from contactplan.model.collision_spheres import (
 from contactplan.model.environment import BOUND_SLACK, Environment, NearestBodies
 from contactplan.model.robot import LWA, RobotModel
 from contactplan.plan.problem import ContactTarget, PoseProblem
+from contactplan.spec.task import PlannerSpec
 
 GRAVITY = 9.81
 AXES = {"x": 0, "y": 1, "z": 2}
@@ -48,6 +51,24 @@ class PostureSettings:
     # stop a solve whose steps cycle at the smallest trust region (False: run it on to
     # max_iterations, as before session 6; kept to compare the two)
     stop_when_settled: bool = True
+    # hinge costs exact in the QP (`_Rows.add_hinge`; False: Gauss-Newton rows on the active
+    # ones, as before session 18, kept to compare); rows (keep-out [m], collision [m], joint
+    # margin [rad]) this close to their kink enter before they switch on
+    exact_hinges: bool = True
+    hinge_band: float = 0.02
+    # stop when the costs at the last `cost_window` + 1 iterates agree within this share
+    # (with the contacts held): 0 switches it off
+    cost_tolerance: float = 1e-6
+    cost_window: int = 3
+    joint_hinge_band: float = 0.05
+
+
+    @classmethod
+    def from_spec(cls, planner: PlannerSpec) -> PostureSettings:
+        """The settings a task file's `planner` section gives (the rest: defaults)."""
+        return cls(max_iterations=planner.max_iterations,
+                   contact_tolerance=planner.contact_tolerance,
+                   exact_hinges=planner.exact_hinges, cost_tolerance=planner.cost_tolerance)
 
 
 @dataclass
@@ -160,6 +181,9 @@ class _Setup:
     frame_ids: list[tuple[int, int]]  # per contact: pinocchio ids of its frame and its anchor
     force_frame_ids: list[int]  # per force point
     orientation_ids: list[tuple[str, int, float]]  # orientation costs: frame, id, weight
+    # spheres on a link a planar contact fixes in all six directions (target and yaw given):
+    # the QP's contact rows hold it, so their collision rows are constant over any step
+    fixed_spheres: np.ndarray | None = None
     step_bounds: dict[float, np.ndarray] = field(default_factory=dict)  # -step per trust region
     moment: placo.Expression = field(default_factory=placo.Expression)  # reused every QP
     ready: dict[tuple, placo.ProblemConstraint] = field(default_factory=dict)  # see _Rows
@@ -267,6 +291,8 @@ class _Rows:
         self.ineq_b: list[np.ndarray] = []
         self.ineq_tail: list[placo.Expression] = []  # after ineq_a, in order
         self.soft: list[Soft] = []
+        # hinge rows w * min(a dq + b, 0)^2 (`add_hinge`), exact in the QP through slacks
+        self.hinges: list[tuple[np.ndarray, np.ndarray, float]] = []
         # with hard equalities: the equality and soft rows in call order, from which
         # `softened` makes the rows the same calls give with soft equalities
         self.log: list[tuple[Any, ...]] = []
@@ -320,6 +346,38 @@ class _Rows:
             if not self.soft_equalities:
                 self.log.append(("soft", self.soft[-1]))
 
+    def add_hinge(self, a: np.ndarray, b: np.ndarray, weight: float) -> None:
+        """``weight * sum min(a dq + b, 0)^2`` (``a`` covers the dq columns only): a one-sided
+        cost, zero where the linearized value is non-negative.
+
+        As ``min_{s >= 0} (a dq + b - s)^2`` with a slack s per row, so the QP sees the hinge
+        itself and not its active rows frozen at the current pose: a soft equality on the
+        rows active now would also pull a row that the step takes past zero back onto zero,
+        and leave out a row that the step takes below it; the iterates then cycle across the
+        kink (every solve ran into the trust-region shrink and stopped there, unconverged).
+        """
+        if weight > 0 and len(b):
+            self.hinges.append((_2d(a), _1d(b), weight))
+
+    def add_active(self, a: np.ndarray, b: np.ndarray, weight: float) -> None:
+        """`add_hinge`'s cost as Gauss-Newton soft rows on the rows active now (b < 0): the
+        optimizer's hinges before session 18, kept to compare (`exact_hinges`)."""
+        active = np.flatnonzero(_1d(b) < 0.0)
+        if len(active):
+            self.add_soft(self.blocks.on_dq(_2d(a)[active]), _1d(b)[active], weight)
+
+    def value_at_zero(self) -> float:
+        """The QP's objective at x = 0: the costs at the pose the rows were built at (the
+        terms on the forces, zero at x = 0, aside)."""
+        total = 0.0
+        for soft in self.soft:
+            b = np.asarray(soft[0].b) if len(soft) == 2 else soft[1]
+            total += soft[-1] * float(b @ b)
+        for _, b, weight in self.hinges:
+            low = np.minimum(b, 0.0)
+            total += weight * float(low @ low)
+        return total
+
     def softened(self) -> _Rows:
         """The rows these calls give with soft equalities (for the retry of a QP whose hard
         equalities have no solution): the same inequalities, and the soft rows in call order
@@ -327,6 +385,7 @@ class _Rows:
         assert not self.soft_equalities
         rows = _Rows(self.blocks, True, self.ready)
         rows.ineq_a, rows.ineq_b, rows.ineq_tail = self.ineq_a, self.ineq_b, self.ineq_tail
+        rows.hinges = self.hinges
         for entry in self.log:
             if entry[0] == "soft":
                 rows.soft.append(entry[1])
@@ -365,6 +424,19 @@ class _Rows:
                     qp.add_constraint(constraint)
             else:
                 qp.add_constraint(_expr(soft[0], soft[1]) == 0).configure("soft", soft[2])
+        if self.hinges:  # slacks after x: placo pads the narrower rows above with zeros
+            r = sum(len(b) for _, b, _ in self.hinges)
+            qp.add_variable(r)
+            k = 0
+            for a, b, weight in self.hinges:
+                rows = np.zeros((len(b), n + r))
+                rows[:, :a.shape[1]] = a
+                rows[np.arange(len(b)), n + k + np.arange(len(b))] = -1.0
+                qp.add_constraint(_expr(rows, b) == 0).configure("soft", weight)
+                k += len(b)
+            slacks = np.zeros((r, n + r))
+            slacks[:, n:] = -np.eye(r)
+            qp.add_constraint(_expr(slacks, np.zeros(r)) <= 0)
         return qp, x
 
 
@@ -395,6 +467,7 @@ class PostureOptimizer:
         self.settings = settings or PostureSettings()
         self.weight = robot.mass * GRAVITY
         self._scale = 1.0
+        self._value = 0.0  # the last QP's objective at a zero step (`_Rows.value_at_zero`)
         self._setup: _Setup | None = None
         self._rows: tuple[_Rows, int, int] | None = None  # the last hard QP's rows (`_soft_retry`)
         self._around_cache: dict[str, np.ndarray] = {}
@@ -426,10 +499,12 @@ class PostureOptimizer:
                     contact_force.append((_expr(blocks.on_f(k, np.eye(3)), np.zeros(3)), weight))
                 k += 1
         inequalities = np.vstack([boxes, joints, -joints, eye, -eye])
-        excluded = resting = None
+        excluded = resting = fixed = None
         if self.spheres is not None:
             excluded = self._exclusion_mask(problem)
             resting = self._resting_for(problem)
+            if self.settings.exact_hinges:  # the old rows, cycling, amplify any rounding
+                fixed = np.isin(self.spheres.joint, self._fixed_joints(problem))
         return _Setup(
             problem=problem,
             blocks=blocks,
@@ -449,7 +524,21 @@ class PostureOptimizer:
             force_frame_ids=[robot.frame_id(frame) for _, frame in force_frames],
             orientation_ids=[(frame, robot.frame_id(frame), weight)
                              for frame, weight in problem.costs.orientation.items()],
+            fixed_spheres=fixed,
         )
+
+    def _fixed_joints(self, problem: PoseProblem) -> list[int]:
+        """The joints whose bodies a planar contact pins in all six directions: its sole's
+        target (u, v through the anchor on the same body, height) and yaw are given."""
+        frames = self.robot.model.frames
+        out = []
+        for c in problem.contacts:
+            if c.kind != "planar" or c.position is None or c.yaw is None:
+                continue
+            joint = int(frames[self.robot.frame_id(c.frame)].parentJoint)
+            if int(frames[self.robot.frame_id(c.anchor)].parentJoint) == joint:
+                out.append(joint)
+        return out
 
     def _prebuilt_setup(self, problem: PoseProblem) -> _Setup:
         """`_setup_for`, with the placo constraints of its expressions made (`prebuild`)."""
@@ -551,10 +640,12 @@ class PostureOptimizer:
         rows.inequality_expression(setup.constant_inequalities)
 
         # costs
-        self._costs(problem, q, blocks, rows.add_soft, rows.add_soft_expression)
+        hinge = rows.add_hinge if s.exact_hinges else rows.add_active
+        self._costs(problem, q, blocks, rows.add_soft, rows.add_soft_expression, hinge)
         rows.add_soft_expression(setup.damping, s.damping)
         rows.add_soft_expression(setup.force_regularization, 1e-10)
         self._rows = (rows, blocks.n, m) if not soft_equalities else None
+        self._value = rows.value_at_zero()
         qp, x = rows.problem(blocks.n)
         qp.solve()
         value = np.asarray(x.value)
@@ -573,7 +664,7 @@ class PostureOptimizer:
         return value[:nv], value[nv:].reshape(m, 3)
 
     def _costs(self, problem: PoseProblem, q: np.ndarray, blocks: _Blocks, soft,
-               soft_expression) -> None:
+               soft_expression, hinge) -> None:
         robot, costs = self.robot, problem.costs
         setup = self._current_setup(problem)
         # orientation of named frames towards their nominal orientation (the accessors of
@@ -590,40 +681,51 @@ class PostureOptimizer:
         # external force on named contacts (e.g. the hands)
         for expression, weight in setup.contact_force:
             soft_expression(expression, weight)
-        # hinge keep-out costs r(x) = min(x, 0)^2, Gauss-Newton on the active ones
-        for hinge in costs.keep_out:
-            axis = AXES[hinge.axis]
-            p = robot.position(hinge.point)[axis]
-            below = hinge.min is not None and p < hinge.min
-            above = hinge.max is not None and p > hinge.max
-            if below or above:  # the Jacobian only for an active hinge
-                row = robot.jacobian(hinge.point)[axis]
-                if below:
-                    soft(blocks.on_dq(row), np.array([p - hinge.min]), hinge.weight)
-                if above:
-                    soft(blocks.on_dq(-row), np.array([hinge.max - p]), hinge.weight)
-        # joints near their limits: the same hinge on the distance to each limit
-        intrusion = joint_limit_intrusion(robot, q, costs.joint_margin)
-        active = np.flatnonzero(intrusion)
-        if costs.joint_margin_weight > 0 and len(active):
-            rows = np.zeros((len(active), robot.nv))
-            rows[np.arange(len(active)), 6 + active] = 1.0
-            soft(blocks.on_dq(rows), -intrusion[active], costs.joint_margin_weight)
+        # hinge keep-out costs r(x) = min(x, 0)^2 on the points' coordinates, exact in the
+        # QP (`_Rows.add_hinge`) for the rows within `hinge_band` of their kink
+        band = self.settings.hinge_band if self.settings.exact_hinges else 0.0
+        for h in costs.keep_out:
+            axis = AXES[h.axis]
+            p = robot.position(h.point)[axis]
+            near_min = h.min is not None and p - h.min < band
+            near_max = h.max is not None and h.max - p < band
+            if near_min or near_max:  # the Jacobian only for a hinge that may switch on
+                row = robot.jacobian(h.point)[axis]
+                if near_min:
+                    hinge(row, np.array([p - h.min]), h.weight)
+                if near_max:
+                    hinge(-row, np.array([h.max - p]), h.weight)
+        # joints near their limits: the same hinge on the distance to the margin's edge
+        if costs.joint_margin_weight > 0 and costs.joint_margin > 0:
+            qj = q[7:]
+            lower = robot.model.lowerPositionLimit[7:] + costs.joint_margin
+            upper = robot.model.upperPositionLimit[7:] - costs.joint_margin
+            for side, value in ((1.0, qj - lower), (-1.0, upper - qj)):
+                near = np.flatnonzero(value < (self.settings.joint_hinge_band
+                                               if self.settings.exact_hinges else 0.0))
+                if len(near):
+                    rows = np.zeros((len(near), robot.nv))
+                    rows[np.arange(len(near)), 6 + near] = side
+                    hinge(rows, value[near], costs.joint_margin_weight)
         # collision: hinge on the signed distance of robot spheres to the environment
         if self.spheres is not None and costs.collision_weight > 0:
             placements = joint_placements(robot, self.spheres)  # for centres and Jacobians
             positions = sphere_positions(robot, self.spheres, placements)
-            deficit, grad, rows = self._near(problem, positions, costs.collision_margin)
+            deficit, grad, rows = self._near(problem, positions, costs.collision_margin, band)
+            if setup.fixed_spheres is not None and len(rows):
+                moving = ~setup.fixed_spheres[rows]  # the others' rows are constant
+                deficit, grad, rows = deficit[moving], grad[moving], rows[moving]
             if len(rows):
                 jac = sphere_jacobians(robot, self.spheres, positions, rows, placements)
-                a = np.einsum("ni,niv->nv", grad, jac)
-                soft(blocks.on_dq(a), deficit, costs.collision_weight)
+                hinge(np.einsum("ni,niv->nv", grad, jac), deficit, costs.collision_weight)
 
-    def _near(self, problem: PoseProblem, positions: np.ndarray, margin: float
-              ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Spheres (at `positions`) closer than `margin` to a body they may not touch, or
-        than RESTING_MARGIN to a body they may only rest on: (distance - that margin,
-        gradient, sphere).
+    def _near(self, problem: PoseProblem, positions: np.ndarray, margin: float,
+              band: float = 0.0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Spheres (at `positions`) closer than `margin` (+ `band`) to a body they may not
+        touch, or than RESTING_MARGIN (+ `band`) to a body they may only rest on: (distance -
+        that margin, gradient, sphere). With a band, spheres not in the margin yet come too
+        (deficit in [0, band)): the QP's hinge (`_Rows.add_hinge`) sees the spheres its step
+        may push in.
 
         Only the spheres that may be within the margin are queried (`_FarBounds`: a sphere
         whose distance was d where it was last queried is at least d - (how far it has moved
@@ -636,15 +738,15 @@ class PostureOptimizer:
         excluded = self._excluded(problem)
         state, step = self._far_bounds(excluded, positions)
         # `not (far enough)` rather than `close`: a nan position is queried, never skipped
-        ask = np.flatnonzero(~(state.far - step > margin + BOUND_SLACK))
+        ask = np.flatnonzero(~(state.far - step > margin + band + BOUND_SLACK))
         resting, mask = self._resting(problem)
         if len(ask) and len(resting):  # both in one query (`_nearest_both`)
             both = self._nearest_both(positions, ask, excluded[ask], resting, mask)
             na = len(ask)
             state.far[ask] = both.distance[:na]  # what `_query` records
             state.points[ask] = positions[ask]
-            near = np.flatnonzero(both.distance[:na] < margin)
-            sunk = np.flatnonzero(both.distance[na:] < RESTING_MARGIN)
+            near = np.flatnonzero(both.distance[:na] < margin + band)
+            sunk = np.flatnonzero(both.distance[na:] < RESTING_MARGIN + band)
             deficit = np.concatenate([both.distance[near] - margin,
                                       both.distance[na + sunk] - RESTING_MARGIN])
             # one gradient call for both: each row's gradient is computed by itself
@@ -653,12 +755,12 @@ class PostureOptimizer:
         deficit, grad, rows = np.zeros(0), np.zeros((0, 3)), ask[:0]
         if len(ask):
             found = self._query(state, excluded, positions, ask)
-            near = np.flatnonzero(found.distance < margin)
+            near = np.flatnonzero(found.distance < margin + band)
             deficit, grad, rows = found.distance[near] - margin, found.gradient(near), ask[near]
         if len(resting):
             radius = self.spheres.radius
             on = self.env.nearest(positions[resting], radius[resting], mask)
-            sunk = np.flatnonzero(on.distance < RESTING_MARGIN)
+            sunk = np.flatnonzero(on.distance < RESTING_MARGIN + band)
             if len(sunk):
                 deficit = np.concatenate([deficit, on.distance[sunk] - RESTING_MARGIN])
                 grad = np.vstack([grad, on.gradient(sunk)])
@@ -811,6 +913,10 @@ class PostureOptimizer:
 
     # --- the loop --------------------------------------------------------------------------
 
+    def _contacts_hold(self, problem: PoseProblem, tolerance: float) -> bool:
+        """Every contact within `tolerance` at the robot's last `update` (the last QP's pose)."""
+        return max(contact_errors(self.robot, problem.contacts), default=0.0) <= tolerance
+
     def solve(self, problem: PoseProblem, q0: np.ndarray | None = None) -> PostureResult:
         """Iterate QPs from the nominal pose (or q0) until the step vanishes."""
         s = self.settings
@@ -825,6 +931,7 @@ class PostureOptimizer:
         iterations = 0
         scale = 1.0  # trust-region factor on the step bounds
         stalled = 0
+        values: list[float] = []  # the costs at each iterate, as its QP saw them
         for _ in range(s.max_iterations):
             iterations += 1
             self._scale = scale
@@ -836,8 +943,19 @@ class PostureOptimizer:
                     dq, forces = self._soft_retry()
                 except RuntimeError:
                     break  # no step exists from here: the verdict on this pose says why
+            values.append(self._value)
             q = self.robot.integrate(q, dq)
             size = float(np.max(np.abs(dq)))
+            if len(values) > s.cost_window and s.cost_tolerance > 0:
+                recent = values[-s.cost_window - 1:]
+                if max(recent) - min(recent) <= s.cost_tolerance * (1.0 + abs(values[-1])) \
+                        and self._contacts_hold(problem, s.contact_tolerance):
+                    # the costs at the last few iterates agree: the rest of the steps would
+                    # move along a flat valley or cycle across a kink for nothing. This
+                    # step is taken: its forces balance the pose it ends at
+                    history.append(size)
+                    converged = True
+                    break
             # hinge costs switch on and off between iterations and can make the steps cycle:
             # when the step stops shrinking, shrink the trust region so the iterates settle
             stalled = stalled + 1 if history and size > 0.7 * history[-1] else 0

@@ -526,6 +526,21 @@ class PlannerSpec(Spec):
     max_iterations: PositiveInt = Field(100, description="QP iterations per pose")
     contact_tolerance: Positive = Field(0.001, description="contact error accepted [m]")
     equilibrium_tolerance: Positive = Field(1.0, description="base residual accepted [N, N m]")
+    warm_start: bool = Field(
+        True, description="solve the first candidate of each phase and nominal pose from the "
+        "nominal pose and the others from its solution (false: every one from the nominal "
+        "pose, slower; may find other local optima)",
+    )
+    exact_hinges: bool = Field(
+        True, description="hinge costs (keep-out, joint margin, collision) exact in each QP "
+        "(false: Gauss-Newton rows on the active ones, which make the steps cycle and stop at "
+        "the trust-region floor, unconverged)",
+    )
+    cost_tolerance: NonNegative = Field(
+        1e-6, description="stop a pose's QP iterations once the costs at the last four "
+        "iterates agree within this share, with the contacts held (0: only when the step "
+        "vanishes)",
+    )
 
 
 class SuccessSpec(Spec):
