@@ -53,6 +53,7 @@ from typing import Any
 import numpy as np
 import yaml
 
+from contactplan.analysis.reestimate import parse_settings
 from contactplan.plan import planner
 from contactplan.plan.planner import InfeasiblePlanError, plan_task
 from contactplan.spec.project import load_task
@@ -96,13 +97,10 @@ def with_samples(task: Path, samples: int | None, directory: Path,
 
 def planner_settings(items: list[str]) -> dict[str, Any]:
     """`--planner KEY=VALUE` items as a `planner:` mapping (values read as YAML)."""
-    out = {}
-    for item in items:
-        key, sep, value = item.partition("=")
-        if not sep or not key.strip():
-            raise SystemExit(f"--planner wants KEY=VALUE, got {item!r}")
-        out[key.strip()] = yaml.safe_load(value)
-    return out
+    try:
+        return parse_settings(items)
+    except ValueError as error:
+        raise SystemExit(f"--planner: {error}") from None
 
 
 def _strip_timing(document: dict[str, Any]) -> dict[str, Any]:

@@ -175,20 +175,7 @@ class _RowByRow(posture._Rows):
             else:
                 a, b, weight = soft
             qp.add_constraint(posture._expr(a, b) == 0).configure("soft", weight)
-        if self.hinges:  # soft rows as groups, as the optimizer gives them (hinges too)
-            r = sum(len(b) for _, b, _ in self.hinges)
-            qp.add_variable(r)
-            k = 0
-            for a, b, weight in self.hinges:
-                rows = np.zeros((len(b), n + r))
-                rows[:, :a.shape[1]] = a
-                rows[np.arange(len(b)), n + k + np.arange(len(b))] = -1.0
-                qp.add_constraint(posture._expr(rows, b) == 0).configure("soft", weight)
-                k += len(b)
-            for i in range(r):  # the slacks' bounds row by row, like the other inequalities
-                row = np.zeros(n + r)
-                row[n + i] = -1.0
-                qp.add_constraint(posture._expr(row, np.zeros(1)) <= 0)
+        self.add_hinges_to(qp, n)  # soft groups, as the optimizer's
         return qp, x
 
 

@@ -424,20 +424,26 @@ class _Rows:
                     qp.add_constraint(constraint)
             else:
                 qp.add_constraint(_expr(soft[0], soft[1]) == 0).configure("soft", soft[2])
-        if self.hinges:  # slacks after x: placo pads the narrower rows above with zeros
-            r = sum(len(b) for _, b, _ in self.hinges)
-            qp.add_variable(r)
-            k = 0
-            for a, b, weight in self.hinges:
-                rows = np.zeros((len(b), n + r))
-                rows[:, :a.shape[1]] = a
-                rows[np.arange(len(b)), n + k + np.arange(len(b))] = -1.0
-                qp.add_constraint(_expr(rows, b) == 0).configure("soft", weight)
-                k += len(b)
-            slacks = np.zeros((r, n + r))
-            slacks[:, n:] = -np.eye(r)
-            qp.add_constraint(_expr(slacks, np.zeros(r)) <= 0)
+        self.add_hinges_to(qp, n)
         return qp, x
+
+    def add_hinges_to(self, qp: placo.Problem, n: int) -> None:
+        """The hinge rows as soft rows on [x, s] (one group per `add_hinge` call) and s >= 0,
+        the slacks s a variable after x (placo pads the narrower rows before them)."""
+        if not self.hinges:
+            return
+        r = sum(len(b) for _, b, _ in self.hinges)
+        qp.add_variable(r)
+        k = 0
+        for a, b, weight in self.hinges:
+            rows = np.zeros((len(b), n + r))
+            rows[:, :a.shape[1]] = a
+            rows[np.arange(len(b)), n + k + np.arange(len(b))] = -1.0
+            qp.add_constraint(_expr(rows, b) == 0).configure("soft", weight)
+            k += len(b)
+        slacks = np.zeros((r, n + r))
+        slacks[:, n:] = -np.eye(r)
+        qp.add_constraint(_expr(slacks, np.zeros(r)) <= 0)
 
 
 MIN_TRUST_SCALE = 1e-3  # smallest trust-region factor on the step bounds
