@@ -90,7 +90,9 @@ def with_samples(task: Path, samples: int | None, directory: Path,
                     contact["region"]["samples"] = samples
     if planner:
         document["planner"] = {**document.get("planner", {}), **planner}
-    copy = directory / f"{task.stem}_{samples}_samples_{len(planner or {})}_settings.yaml"
+    suffix = (f"_{samples}_samples" if samples is not None else "") + \
+        ("_" + "_".join(f"{k}-{v}" for k, v in planner.items()) if planner else "")
+    copy = directory / f"{task.stem}{suffix}.yaml"
     copy.write_text(yaml.safe_dump(document, sort_keys=False))
     return copy
 

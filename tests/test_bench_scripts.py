@@ -41,3 +41,24 @@ def test_control_loop_bench_runs_the_executor_that_contactplan_run_builds(
 ])
 def test_small_benches_finish(args: list[str], tmp_path: Path) -> None:
     assert _run(args, tmp_path).strip()
+
+
+def test_planner_settings_reach_the_planned_copy(tmp_path: Path) -> None:
+    """`--planner KEY=VALUE` plans a copy of the task with that `planner:` setting (robot and
+    environment paths resolved), and the squat plan finishes with it."""
+    sys.path.insert(0, str(ROOT / "bench"))
+    try:
+        from bench_plan import planner_settings, with_samples
+    finally:
+        sys.path.pop(0)
+    from contactplan.spec.project import load_task
+
+    task = ROOT / "tests" / "data" / "squat_task.yaml"
+    settings = planner_settings(["warm_start=false", "cost_tolerance=0"])
+    copy = with_samples(task, None, tmp_path, settings)
+    planner = load_task(copy).task.planner
+    assert (planner.warm_start, planner.cost_tolerance) == (False, 0.0)
+    assert load_task(task).task.planner.warm_start  # the task itself is left as it is
+    out = _run(["bench/bench_plan.py", str(task), "--workers", "1", "--repeat", "1",
+                "--skip-value-iteration", "--planner", "warm_start=false"], tmp_path)
+    assert "plan squat_task" in out, out
