@@ -6,6 +6,7 @@ from pathlib import Path
 
 import networkx as nx
 import numpy as np
+import pytest
 
 from contactplan.model.collision_spheres import (
     resting_bodies,
@@ -178,3 +179,59 @@ def test_prefetched_clearances_are_the_serial_ones_to_the_bit() -> None:
     assert parallel.clearances == expected
     assert len(set(expected.values())) > len(moves) // 2  # the moves differ
     assert min(found.any for found, _ in expected.values()) < 0.0  # some collide
+
+
+SEATED_SAMPLES = 8  # landings of the seated foot-out; with its default weights the search
+# picks one the leg does not reach best
+
+
+def _seated_task(tmp_path: Path, weight: float) -> Path:
+    """The seated foot-out test task with `connectivity.swing_reach_weight` set."""
+    import yaml
+
+    source = Path(__file__).parent / "data" / "seated_foot_out.yaml"
+    document = yaml.safe_load(source.read_text())
+    for key in ("robot", "environment"):
+        document[key] = str((source.parent / document[key]).resolve())
+    document.setdefault("connectivity", {})["swing_reach_weight"] = weight
+    for contact in document["phases"][1]["contacts"]:
+        if contact.get("region"):
+            contact["region"]["samples"] = SEATED_SAMPLES
+    path = tmp_path / f"seated_{weight:g}.yaml"
+    path.write_text(yaml.safe_dump(document, sort_keys=False))
+    return path
+
+
+def test_a_swing_reach_weight_picks_the_landing_the_leg_reaches(tmp_path: Path) -> None:
+    """With a dominant `swing_reach_weight` the sequence search lands the seated right foot
+    on the candidate whose swing the leg follows best: the brute-force minimum of the swing
+    check over every usable landing (each checked from the seated pose's support pose)."""
+    from contactplan.plan.evaluate import Context, build_problem
+    from contactplan.plan.planner import all_candidates, plan_task
+    from contactplan.plan.swings import swing_reach, unit_quaternion
+    from contactplan.spec.task import SwingMotion
+
+    plan, _ = plan_task(load_task(_seated_task(tmp_path, 1e9)), workers=1)
+    loaded = load_task(_seated_task(tmp_path, 0.0))
+    ctx = Context.from_task(loaded)
+    by_id = {f"{loaded.task.phases[d.phase].name}/{d.index}": d
+             for d in all_candidates(loaded, ctx)}
+    motion = next(m for m in loaded.task.transitions[0].motions if isinstance(m, SwingMotion))
+    sit = plan["phases"][0]["candidates"][0]
+    support = plan["transitions"][0]["support_pose"]
+    start = support["q"] if support and support["feasible"] else sit["q"]
+    here = build_problem(ctx, by_id[sit["id"]], {})
+    begin = next(c for c in here.contacts if c.name == motion.swing)
+    misses = {}
+    for record in plan["phases"][1]["candidates"]:
+        if not record["feasible"]:
+            continue
+        end = next(c for c in build_problem(ctx, by_id[record["id"]], {}).contacts
+                   if c.name == motion.swing)
+        misses[record["id"]] = swing_reach(ctx.robot, motion, begin, end, unit_quaternion(start),
+                                           unit_quaternion(record["q"])).error
+    assert len(misses) >= 2 and max(misses.values()) - min(misses.values()) > 1e-3
+    chosen = plan["sequence"][1]
+    assert misses[chosen] == min(misses.values())
+    assert plan["transitions"][0]["swing_checks"][0]["reach_error"] == \
+        pytest.approx(misses[chosen], abs=1e-9)

@@ -25,7 +25,9 @@ import numpy as np
 from contactplan.plan import evaluate as _evaluate
 from contactplan.plan.candidates import CandidateDescriptor
 from contactplan.plan.evaluate import Context, build_problem
+from contactplan.plan.planfile import SWING_REACH_TOLERANCE
 from contactplan.plan.posture import PoseProblem
+from contactplan.plan.swings import swing_reach, unit_quaternion
 from contactplan.plan.via import (
     BLEND_SAMPLES,
     Gap,
@@ -36,6 +38,7 @@ from contactplan.plan.via import (
     slack,
     wanted_gap,
 )
+from contactplan.spec.task import SwingMotion
 
 PATH_COLLISION_WEIGHT = 1e6  # per m^2 of clearance missing along a move (cf. w1 = 1e4)
 MAX_SEARCHES = 60  # best-sequence searches at most; the last one's sequence is used
@@ -84,6 +87,7 @@ class PathChecker:
     checked: dict[tuple[str, str], float] = field(default_factory=dict)
     clearances: dict[tuple[str, str], tuple[Gap, Gap]] = field(default_factory=dict)
     searches: int = 0
+    reaches: dict[tuple[str, str], float] = field(default_factory=dict)  # worst swing miss [m]
     _problems: dict[str, PoseProblem] = field(default_factory=dict)
     _first_leg: dict[str, Gap] = field(default_factory=dict)
     _ends: dict[tuple[Any, ...], Gap] = field(default_factory=dict)  # `_end`, by `_end_key`
@@ -205,7 +209,36 @@ class PathChecker:
             found, ends = self.clearance(a, b)
             missing = max(0.0, -slack(found, wanted_gap(margin, ends)))
             self.checked[key] = PATH_COLLISION_WEIGHT * missing**2
+            weight = self.ctx.loaded.task.connectivity.swing_reach_weight
+            if weight > 0:
+                miss = max(0.0, self.swing_miss(a, b) - SWING_REACH_TOLERANCE)
+                self.checked[key] += weight * miss**2
         return self.checked[key]
+
+    def swing_miss(self, a: dict[str, Any], b: dict[str, Any]) -> float:
+        """The largest distance [m] by which a swing of the transition from a's phase misses
+        its arc from a (its support pose when feasible) to b (`plan/swings.py`); 0 without
+        swings."""
+        key = (a["id"], b["id"])
+        if key not in self.reaches:
+            task = self.ctx.loaded.task
+            phase = task.phases[self.descriptors[a["id"]].phase].name
+            spec = next((t for t in task.transitions if t.from_ == phase), None)
+            motions = [m for m in spec.motions if isinstance(m, SwingMotion)] if spec else []
+            support = self.supports.get(a["id"])
+            start = support["q"] if support is not None and support["feasible"] else a["q"]
+            here, there = self._problem(a["id"]), self._problem(b["id"])
+            worst = 0.0
+            for motion in motions:
+                end = next((c for c in there.contacts if c.name == motion.swing), None)
+                if end is None:
+                    continue
+                begin = next((c for c in here.contacts if c.name == motion.swing), None)
+                found = swing_reach(self.ctx.robot, motion, begin, end, unit_quaternion(start),
+                                    unit_quaternion(b["q"]))
+                worst = max(worst, found.error)
+            self.reaches[key] = worst
+        return self.reaches[key]
 
 
 def lazy_best_sequence(search: Callable[[dict[tuple[int, int, int], float]],

@@ -174,12 +174,13 @@ def swing_checks(ctx: Context, loaded: LoadedTask, descriptors: dict[str, Candid
             if end is None:  # a swing to no contact of the next phase: nothing to reach
                 continue
             begin = next((c for c in here.contacts if c.name == motion.swing), None)
-            checks.append(swing_reach(ctx.robot, motion, begin, end, _unit(start),
-                                      _unit(records[sequence[k + 1]]["q"])).as_record())
+            checks.append(swing_reach(ctx.robot, motion, begin, end, unit_quaternion(start),
+                                      unit_quaternion(records[sequence[k + 1]]["q"])
+                                      ).as_record())
         entry["swing_checks"] = checks
 
 
-def _unit(q: Any) -> np.ndarray:
+def unit_quaternion(q: Any) -> np.ndarray:
     """A configuration with its base quaternion normalised (plan files round it)."""
     out = np.array(q, dtype=float)
     out[3:7] /= np.linalg.norm(out[3:7])

@@ -518,6 +518,13 @@ class ConnectivitySpec(Spec):
         "poses [m]: "
         "such pairs are not connected, since a loaded foot does not slide; null: no such rule",
     )
+    swing_reach_weight: NonNegative = Field(
+        0.0, description="penalty per m^2 by which a swing's limb misses its arc by more than "
+        "1 cm (the plan's swing check, the body held where the swing starts), added to the "
+        "edges the sequence search uses, checked lazily like the moves' collisions: the "
+        "search then prefers landings the swinging leg reaches (0: swings are only checked "
+        "on the chosen sequence, and warned about)",
+    )
 
 
 class PlannerSpec(Spec):
