@@ -651,7 +651,8 @@ class PostureOptimizer:
         rows.add_soft_expression(setup.damping, s.damping)
         rows.add_soft_expression(setup.force_regularization, 1e-10)
         self._rows = (rows, blocks.n, m) if not soft_equalities else None
-        self._value = rows.value_at_zero()
+        if s.cost_tolerance > 0:  # only the cost-window stop reads it
+            self._value = rows.value_at_zero()
         qp, x = rows.problem(blocks.n)
         qp.solve()
         value = np.asarray(x.value)
