@@ -23,7 +23,13 @@ from matplotlib.axes import Axes
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
-from contactplan.analysis.rundata import RunData, Series, is_urdf
+from contactplan.analysis.rundata import (
+    RunData,
+    Series,
+    environment_spec,
+    is_urdf,
+    yaml_attachments,
+)
 from contactplan.analysis.summary import aligned_joint_error, effort_ratio
 
 MAX_POINTS = 4000  # per line: more is invisible at figure resolution and slow to draw
@@ -400,35 +406,6 @@ def _labelled(image: np.ndarray, text: str) -> np.ndarray:
     return out[: h + strip, :w]
 
 
-def _yaml_attachments(run: RunData) -> list[tuple[str, Any]]:
-    """(name, parsed content) of every attached YAML file that parses."""
-    import yaml
-
-    out = []
-    for attachment in run.attachments:
-        if attachment.name.lower().endswith((".yaml", ".yml")):
-            try:
-                out.append((attachment.name, yaml.safe_load(attachment.data)))
-            except yaml.YAMLError:
-                continue
-    return out
-
-
-def _environment(files: list[tuple[str, Any]]) -> Any:
-    """The attached environment spec, or None (render without environment)."""
-    from pydantic import ValidationError
-
-    from contactplan.spec.environment import EnvironmentSpec
-
-    likely_first = sorted(files, key=lambda f: "environment" not in f[0].lower())
-    for _, data in likely_first:
-        try:
-            return EnvironmentSpec.model_validate(data)
-        except (ValidationError, TypeError, ValueError):
-            continue
-    return None
-
-
 def _view(files: list[tuple[str, Any]]) -> Any:
     """The attached task's `view` (camera), or None for the default view."""
     from pydantic import ValidationError
@@ -479,8 +456,8 @@ def phase_snapshots(
         from contactplan.emulator.render import render_configuration
         from contactplan.emulator.world import joint_order
 
-    files = _yaml_attachments(run)
-    environment, view = _environment(files), _view(files)
+    files = yaml_attachments(run)
+    environment, view = environment_spec(files), _view(files)
     images = []
     with tempfile.TemporaryDirectory(prefix="contactplan-replay-") as tmp:
         urdf_path = Path(tmp) / Path(urdf.name).name

@@ -436,6 +436,38 @@ def load_run(path: str | Path) -> RunData:
 # --- robot data carried by the log -------------------------------------------------------------
 
 
+def yaml_attachments(run: RunData) -> list[tuple[str, Any]]:
+    """(name, parsed content) of every attached YAML file that parses."""
+    out = []
+    for attachment in run.attachments:
+        if attachment.name.lower().endswith((".yaml", ".yml")):
+            try:
+                out.append((attachment.name, yaml.safe_load(attachment.data)))
+            except yaml.YAMLError:
+                continue
+    return out
+
+
+def environment_spec(files: list[tuple[str, Any]]) -> Any:
+    """The environment spec among parsed attachments (`yaml_attachments`), or None."""
+    from pydantic import ValidationError
+
+    from contactplan.spec.environment import EnvironmentSpec
+
+    likely_first = sorted(files, key=lambda f: "environment" not in f[0].lower())
+    for _, data in likely_first:
+        try:
+            return EnvironmentSpec.model_validate(data)
+        except (ValidationError, TypeError, ValueError):
+            continue
+    return None
+
+
+def attached_environment(run: RunData) -> Any:
+    """The environment file the run attached, validated, or None."""
+    return environment_spec(yaml_attachments(run))
+
+
 def foot_specs(run: RunData) -> dict[str, tuple[str, list[str]]]:
     """Each foot's link and sole corner frames, from the robot file the run attached."""
     for attachment in reversed(run.attachments):

@@ -71,7 +71,7 @@ def foot_slides(run: RunData, reported: float = SLIDE_REPORTED) -> list[Slide]:
         xy = np.stack([run.frame_positions[c].v[:, :2] for c in corners])  # (corners, n, 2)
         load = np.interp(t, force.t, force.v[:, 0])
         loaded = np.isfinite(load) & (load >= threshold) & np.all(np.isfinite(xy), axis=(0, 2))
-        for start, stop in _stretches(loaded):
+        for start, stop in stretches(loaded):
             moved = np.linalg.norm(xy[:, start:stop] - xy[:, start:start + 1], axis=2).min(axis=0)
             k = int(np.argmax(moved))
             if moved[k] >= reported:
@@ -83,7 +83,7 @@ def foot_slides(run: RunData, reported: float = SLIDE_REPORTED) -> list[Slide]:
     return out
 
 
-def _stretches(mask: np.ndarray) -> list[tuple[int, int]]:
+def stretches(mask: np.ndarray) -> list[tuple[int, int]]:
     """[start, stop) index ranges where `mask` holds."""
     edges = np.flatnonzero(np.diff(np.concatenate([[0], mask.astype(np.int8), [0]])))
     return [(int(a), int(b)) for a, b in zip(edges[::2], edges[1::2], strict=True)]

@@ -22,6 +22,7 @@ from typing import Any
 import numpy as np
 
 from contactplan.analysis.balance import Overhang, balance_section
+from contactplan.analysis.rolls import Roll, foot_rolls
 from contactplan.analysis.rundata import (
     Joints,
     PhaseEvent,
@@ -48,6 +49,7 @@ def summarize_run(run: RunData) -> dict[str, Any]:
     rs = run.run_summary
     torque = torque_summary(run)
     slides = foot_slides(run)
+    rolls = foot_rolls(run)
     balance, overhangs = balance_section(run, phases)
     summary: dict[str, Any] = {
         "file": str(run.path),
@@ -68,8 +70,9 @@ def summarize_run(run: RunData) -> dict[str, Any]:
         "torque": torque,
         "operator_inputs": [{"time_s": t, "input": m} for t, m in run.operator_inputs],
         "foot_slides": [dataclasses.asdict(slide) for slide in slides],
+        "foot_rolls": [dataclasses.asdict(roll) for roll in rolls],
         "balance": balance,
-        "findings": findings(run, phases, torque, slides, overhangs),
+        "findings": findings(run, phases, torque, slides, overhangs, rolls),
     }
     return clean(summary)
 
@@ -391,10 +394,15 @@ def _first_nonfinite(name: str, t: np.ndarray, values: np.ndarray) -> tuple[floa
 
 def findings(run: RunData, phases: list[dict[str, Any]], torque: dict[str, Any],
              slides: list[Slide] | None = None,
-             overhangs: list[Overhang] | None = None) -> list[dict]:
+             overhangs: list[Overhang] | None = None,
+             rolls: list[Roll] | None = None) -> list[dict]:
     """Time-ordered events a user looks at first: aborts, divergence, torque limits, loaded
-    feet sliding, the centre of mass leaving the feet, the end."""
+    feet sliding or rolling onto an edge, the centre of mass leaving the feet, the end."""
     found: list[tuple[float, str]] = []
+    for roll in rolls or []:
+        found.append((roll.first_s, (
+            f"{roll.foot} rolls onto an edge while loaded ({', '.join(roll.edge)} down): "
+            f"a corner {100 * roll.lift:.1f} cm up at {roll.worst_s:.3f} s")))
     for o in overhangs or []:
         dx, dy = o.direction
         found.append((o.start_s, (
