@@ -2,10 +2,8 @@
 
 A loaded foot whose sole tilts up off its surface is carried by one edge: its centre of
 pressure sits on that edge, the ankle can no longer hold the leg, and the body above pivots
-about the edge. It is the first visible sign of a tip-over: on the car egress's failing
-rises from `lean_out` both soles rolled onto their outboard edges 0.7 s before the centre of
-mass left their support, which is all a balance check on the soles' outline sees
-(docs/environment-polaris-ranger.md, "Session 19").
+about the edge. It is the first visible sign of a tip-over, often before the centre of mass
+leaves the soles' outline, which is all a balance check on that outline sees.
 
 From the emulator's sole corners on `/tf` and the foot force sensors, during each stretch a
 foot carries at least the loaded threshold (`slides.load_threshold`): the surface it stands
