@@ -24,7 +24,7 @@ import numpy as np
 import pinocchio as pin
 
 from contactplan.analysis.rundata import RunData, attached_environment, foot_specs
-from contactplan.analysis.slides import load_threshold, sole_corners, stretches
+from contactplan.analysis.slides import loaded_soles
 
 ROLL_REPORTED = 0.01  # [m] a tilt raising a corner less than this above the lowest is not reported
 ON_EDGE = 0.003  # [m] corners within this of the lowest one's rise are the edge it stands on
@@ -46,23 +46,12 @@ class Roll:
 
 def foot_rolls(run: RunData, reported: float = ROLL_REPORTED) -> list[Roll]:
     """Every loaded stretch of every foot in which its sole tilts by `reported` or more."""
-    threshold = load_threshold(run)
     faces = surface_faces(run)
     links = {foot: link for foot, (link, _) in foot_specs(run).items()}
     out = []
-    for foot, corners in sole_corners(run).items():
-        force = run.foot_forces.get(foot)
-        if force is None or not len(force) or not corners:
-            continue
-        if not all(c in run.frame_positions and len(run.frame_positions[c]) for c in corners):
-            continue
-        t = run.frame_positions[corners[0]].t
-        if any(len(run.frame_positions[c].t) != len(t) for c in corners):
-            continue
-        xyz = np.stack([run.frame_positions[c].v for c in corners])  # (corners, n, 3)
-        load = np.interp(t, force.t, force.v[:, 0])
-        loaded = np.isfinite(load) & (load >= threshold) & np.all(np.isfinite(xyz), axis=(0, 2))
-        for start, stop in stretches(loaded):
+    for sole in loaded_soles(run):
+        foot, corners, t, xyz = sole.foot, sole.corners, sole.t, sole.xyz
+        for start, stop in sole.stretches:
             points = xyz[:, start:stop]
             normal = _surface_normal(_sole_normals(points), faces.get(
                 _touched_most(run, links.get(foot, foot), t[start], t[stop - 1])))

@@ -14,6 +14,7 @@ its start.
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from dataclasses import dataclass
 
 import numpy as np
@@ -55,10 +56,22 @@ def load_threshold(run: RunData) -> float:
     return LOAD_SHARE * mass * G
 
 
-def foot_slides(run: RunData, reported: float = SLIDE_REPORTED) -> list[Slide]:
-    """Every loaded stretch of every foot in which its sole slides by `reported` or more."""
+@dataclass(frozen=True)
+class LoadedSole:
+    """One foot's sole corners over a log (`/tf`): `t` (n,), `xyz` (corners, n, 3), and the
+    [start, stop) index ranges in which the foot carries at least the loaded threshold."""
+
+    foot: str
+    corners: list[str]
+    t: np.ndarray
+    xyz: np.ndarray
+    load: np.ndarray
+    stretches: list[tuple[int, int]]
+
+
+def loaded_soles(run: RunData) -> Iterator[LoadedSole]:
+    """Each foot whose force sensor and sole corners are all logged, with its loaded stretches."""
     threshold = load_threshold(run)
-    out = []
     for foot, corners in sole_corners(run).items():
         force = run.foot_forces.get(foot)
         if force is None or not len(force) or not corners:
@@ -68,15 +81,23 @@ def foot_slides(run: RunData, reported: float = SLIDE_REPORTED) -> list[Slide]:
         t = run.frame_positions[corners[0]].t
         if any(len(run.frame_positions[c].t) != len(t) for c in corners):
             continue
-        xy = np.stack([run.frame_positions[c].v[:, :2] for c in corners])  # (corners, n, 2)
+        xyz = np.stack([run.frame_positions[c].v for c in corners])  # (corners, n, 3)
         load = np.interp(t, force.t, force.v[:, 0])
-        loaded = np.isfinite(load) & (load >= threshold) & np.all(np.isfinite(xy), axis=(0, 2))
-        for start, stop in stretches(loaded):
+        loaded = np.isfinite(load) & (load >= threshold) & np.all(np.isfinite(xyz), axis=(0, 2))
+        yield LoadedSole(foot, corners, t, xyz, load, stretches(loaded))
+
+
+def foot_slides(run: RunData, reported: float = SLIDE_REPORTED) -> list[Slide]:
+    """Every loaded stretch of every foot in which its sole slides by `reported` or more."""
+    out = []
+    for sole in loaded_soles(run):
+        xy, t, load = sole.xyz[:, :, :2], sole.t, sole.load
+        for start, stop in sole.stretches:
             moved = np.linalg.norm(xy[:, start:stop] - xy[:, start:start + 1], axis=2).min(axis=0)
             k = int(np.argmax(moved))
             if moved[k] >= reported:
                 first = int(np.argmax(moved >= reported))
-                out.append(Slide(foot, float(t[start]), float(t[start + first]),
+                out.append(Slide(sole.foot, float(t[start]), float(t[start + first]),
                                  float(t[start + k]), float(moved[k]),
                                  float(load[start:stop].min())))
     out.sort(key=lambda s: s.start_s)
