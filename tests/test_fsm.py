@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from pathlib import Path
 
 from contactplan.control.fsm import Observation, PhaseStateMachine
@@ -58,3 +59,41 @@ def test_a_transition_held_back_by_its_motions_still_times_out() -> None:
         fsm.tick(Observation(t, 0.0, 0.0, {"l_foot": 900.0, "r_foot": 500.0}))
         t += 0.01
     assert fsm.aborted is not None and "before its motions finished" in fsm.aborted
+
+
+WEIGHT = 1800.0  # [N]: a supporting foot must carry 2 % of it, 36 N, once expected to carry
+
+
+def _run_supported(fsm: PhaseStateMachine, until: float, right: Callable[[float], float],
+                   loaded: frozenset[str] = frozenset({"l_foot", "r_foot"})) -> float:
+    t = 0.0
+    while t < until and not (fsm.finished or fsm.aborted):
+        fsm.tick(Observation(t, 0.0, 0.0, {"l_foot": 900.0, "r_foot": right(t)}, loaded,
+                             WEIGHT))
+        t = round(t + 0.01, 2)
+    return t
+
+
+def test_a_supporting_foot_that_loses_its_contact_stops_the_behaviour() -> None:
+    fsm = _machine()
+    stop = _run_supported(fsm, 20.0, lambda t: 20.0 if t >= 3.0 else 500.0)
+    assert fsm.aborted is not None
+    assert fsm.aborted.startswith("r_foot lost its contact: 20 N, below 36 N since 3.000 s")
+    assert stop == 3.51  # the abort comes 0.5 s (support_lost_for) after the loss
+
+
+def test_a_short_unloading_or_an_unloaded_swing_foot_is_not_a_lost_contact() -> None:
+    fsm = _machine()
+    _run_supported(fsm, 60.0, lambda t: 0.0 if 3.0 <= t < 3.45 else 500.0)  # 0.45 s only
+    assert fsm.finished and fsm.aborted is None
+    fsm = _machine()  # the feed-forward does not load the right foot: it may carry nothing
+    _run_supported(fsm, 8.0, lambda t: 0.0, loaded=frozenset({"l_foot"}))
+    assert fsm.aborted is None
+
+
+def test_the_lost_contact_check_can_be_switched_off() -> None:
+    fsm = _machine()
+    fsm.task = fsm.task.model_copy(update={
+        "abort": fsm.task.abort.model_copy(update={"support_lost_below": None})})
+    _run_supported(fsm, 8.0, lambda t: 0.0)
+    assert fsm.aborted is None

@@ -101,6 +101,7 @@ class Executor:
         self.balance = None if balance is None else LoadBalance(
             balance, robot.mass * 9.81, self.dt)
         self._corner_offsets = {} if self.balance is None else sole_corner_offsets(robot)
+        self._weight = robot.mass * 9.81
         assert robot.spec is not None
         self.servo = Servo(robot, robot.spec.soft_touchdown_kf)
         self.inputs = inputs
@@ -157,6 +158,21 @@ class Executor:
             if contact is not None:
                 out.append(contact)
         return out
+
+    def _loaded_supports(self, support: list) -> frozenset[str]:
+        """The supporting feet this tick's feed-forward force distribution loads with at least
+        `abort.support_expected` of the weight (normal force over the foot's points)."""
+        floor = self.task.abort.support_expected * self._weight
+        out = []
+        for contact in support:
+            if contact.name not in self.feet:
+                continue
+            normal = np.asarray(contact.normal, dtype=float)
+            load = sum(float(normal @ self.statics.forces[p["frame"]]) for p in contact.points
+                       if p["frame"] in self.statics.forces)
+            if load >= floor:
+                out.append(contact.name)
+        return frozenset(out)
 
     def _kept_contact(self, phase: int, name: str) -> PlannedContact:
         """A contact both ends of a transition hold, as the feed-forward bounds it on the way:
@@ -235,7 +251,8 @@ class Executor:
             rotation = rotation_from_quat(sensors.imu_orientation)
             tilt = float(np.arccos(np.clip(rotation[2, 2], -1.0, 1.0)))
             forces = self.estimator.upward_forces()
-            events = self.fsm.tick(Observation(sensors.time, error, tilt, forces))
+            events = self.fsm.tick(Observation(sensors.time, error, tilt, forces,
+                                               self._loaded_supports(support), self._weight))
             if ticks == 0:
                 events = self.fsm.events[:1] + events  # the first phase's enter event
             if self.observer is not None:

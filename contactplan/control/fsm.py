@@ -2,7 +2,8 @@
 
 It enters the task's phases in order, runs each transition's motions, waits for the
 transition's completion conditions, and stops in a safe hold with a reason on a timeout or an
-abnormal situation (tracking error, tilt). It knows phases only by the task file's names.
+abnormal situation (tracking error, tilt, a supporting foot that lost its contact). It knows
+phases only by the task file's names.
 """
 
 from __future__ import annotations
@@ -29,6 +30,10 @@ class Observation:
     tracking_error: float  # |desired pelvis - estimated pelvis| [m]
     tilt: float  # pelvis tilt from vertical [rad]
     foot_forces: dict[str, float]  # upward force per foot [N]
+    # feet in support that the feed-forward's force distribution loads with at least
+    # `abort.support_expected` of the weight this tick (they must carry)
+    loaded_supports: frozenset[str] = frozenset()
+    weight: float = 0.0  # the robot's weight [N] (0: the lost-contact check is off)
 
 
 @dataclass
@@ -45,6 +50,7 @@ class PhaseStateMachine:
     finished: bool = False
     events: list[PhaseEvent] = field(default_factory=list)
     entered: list[str] = field(default_factory=list)
+    unloaded_since: dict[str, float] = field(default_factory=dict)  # foot -> lost since [s]
 
     @property
     def segment(self) -> Segment:
@@ -79,6 +85,13 @@ class PhaseStateMachine:
         elif obs.tracking_error > abort_spec.tracking_error_above:
             self._abort(obs.time, phase_name, f"pelvis tracking error {obs.tracking_error:.3f} m "
                                               f"exceeds {abort_spec.tracking_error_above:.3f} m")
+        elif (lost := self._lost_support(obs)) is not None:
+            foot, since = lost
+            self._abort(obs.time, phase_name,
+                        f"{foot} lost its contact: {obs.foot_forces.get(foot, 0.0):.0f} N, below "
+                        f"{abort_spec.support_lost_below * obs.weight:.0f} N since {since:.3f} s, "
+                        f"where the feed-forward loads it with more than "
+                        f"{abort_spec.support_expected * obs.weight:.0f} N")
         elif segment.kind == "hold":
             if self.local_time(obs.time) >= segment.duration:
                 self._advance(obs.time)
@@ -112,6 +125,24 @@ class PhaseStateMachine:
                                 f"transition to '{transition.to}' timed out after "
                                 f"{transition.timeout:.0f} s ({'; '.join(missing)})")
         return self.events[before:]
+
+    def _lost_support(self, obs: Observation) -> tuple[str, float] | None:
+        """(foot, since when) for a supporting foot that should carry and has measured almost
+        nothing for `abort.support_lost_for` seconds; None otherwise."""
+        spec = self.task.abort
+        if spec.support_lost_below is None or obs.weight <= 0.0:
+            self.unloaded_since.clear()
+            return None
+        floor = spec.support_lost_below * obs.weight
+        for foot in list(self.unloaded_since):
+            if foot not in obs.loaded_supports or obs.foot_forces.get(foot, 0.0) >= floor:
+                del self.unloaded_since[foot]
+        for foot in sorted(obs.loaded_supports):
+            if obs.foot_forces.get(foot, 0.0) < floor:
+                since = self.unloaded_since.setdefault(foot, obs.time)
+                if obs.time - since >= spec.support_lost_for:
+                    return foot, since
+        return None
 
     def _advance(self, time: float) -> None:
         segment = self.segment

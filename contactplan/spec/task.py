@@ -308,6 +308,13 @@ class AbortSpec(Spec):
 
     tracking_error_above: Positive = Field(0.15, description="pelvis tracking error [m]")
     tilt_above: Positive = Field(0.6, description="pelvis tilt from vertical [rad]")
+    support_lost_below: NonNegative | None = Field(
+        0.02, description="a supporting foot the feed-forward's force distribution loads with "
+        "at least `support_expected` of the weight, measured below this share of the weight "
+        "for `support_lost_for` seconds, has lost its contact [-]; null: not checked")
+    support_expected: Positive = Field(
+        0.15, description="share of the weight above which a supporting foot must carry [-]")
+    support_lost_for: Positive = Field(0.5, description="how long a lost contact is tolerated [s]")
 
 
 class TransitionSpec(Spec):
