@@ -12,9 +12,9 @@ import pytest
 from typer.testing import CliRunner
 
 from contactplan.campaign.draw import TrialDrawer, contact_bodies, phase_holds
-from contactplan.campaign.report import summarize, wilson_interval
+from contactplan.campaign.report import summarize, text_report, wilson_interval
 from contactplan.campaign.runner import run_ray, trial_seeds
-from contactplan.campaign.trial import NONDETERMINISTIC, run_trial
+from contactplan.campaign.trial import NONDETERMINISTIC, run_trial, signs_before
 from contactplan.cli import app, run_planner
 from contactplan.spec.campaign import CampaignSpec, load_campaign
 from contactplan.spec.errors import SpecError
@@ -207,12 +207,30 @@ def test_summary_counts_and_groups_failures() -> None:
     s = summarize(outcomes, {"a": 1})
     assert (s["trials"], s["successes"]) == (3, 1) and s["success_rate"] == pytest.approx(1 / 3)
     assert s["failures"] == [
-        {"seed": 1, "phase": "sit", "reason": "tilt", "ended": "safe_hold"},
-        {"seed": 2, "phase": "sit", "reason": "x", "ended": "exception"},
+        {"seed": 1, "phase": "sit", "reason": "tilt", "ended": "safe_hold", "signs": []},
+        {"seed": 2, "phase": "sit", "reason": "x", "ended": "exception", "signs": []},
     ]
     assert s["failures_by_phase"] == {"sit": 2}
     assert s["worst"]["estimator_max"] == {"value": 0.09, "seed": 1}
     assert s["parameters"] == {"a": 1}
+
+
+def test_a_failed_trial_reports_the_physical_findings_of_its_last_seconds() -> None:
+    findings = [
+        {"time_s": 8.7, "what": "r_foot slides", "kind": "slide"},  # long before: not a sign
+        {"time_s": 50.0, "what": "operator input", "kind": "input"},
+        {"time_s": 51.7, "what": "r_foot rolls onto an edge", "kind": "roll"},
+        {"time_s": 52.4, "what": "centre of mass leaves", "kind": "balance"},
+        {"time_s": 53.0, "what": "phase aborted", "kind": "abort"},
+        {"time_s": 53.5, "what": "joint at its limit", "kind": "torque"},  # after the stop
+    ]
+    assert signs_before(findings, 53.0) == [
+        {"time_s": 51.7, "what": "r_foot rolls onto an edge"},
+        {"time_s": 52.4, "what": "centre of mass leaves"}]
+    text = text_report(summarize([{"seed": 2, "success": False, "phase": "move", "reason": "r",
+                                   "ended": "safe_hold",
+                                   "signs": signs_before(findings, 53.0)}], {}), "{seed}")
+    assert "51.70 s  r_foot rolls onto an edge" in text
 
 
 # -- command line, end to end --------------------------------------------------------------
@@ -240,6 +258,7 @@ def test_campaign_json_has_the_documented_shape(short_campaign: tuple[Path, dict
     for failure in summary["failures"]:
         assert failure["phase"] == "sit" and "time budget" in failure["reason"]
         assert failure["ended"] == "safe_hold"  # a safe hold with a reason, no exception
+        assert isinstance(failure["signs"], list)  # findings of its last 3 s (maybe none)
     assert "--seed {seed}" in summary["rerun"]
     assert (out / "campaign.json").is_file() and Path(summary["plot"]).is_file()
     for seed in (4, 5):

@@ -398,26 +398,28 @@ def findings(run: RunData, phases: list[dict[str, Any]], torque: dict[str, Any],
              rolls: list[Roll] | None = None) -> list[dict]:
     """Time-ordered events a user looks at first: aborts, divergence, torque limits, loaded
     feet sliding or rolling onto an edge, the centre of mass leaving the feet, the end."""
-    found: list[tuple[float, str]] = []
+    found: list[tuple[float, str, str]] = []
     for roll in rolls or []:
         found.append((roll.first_s, (
             f"{roll.foot} rolls onto an edge while loaded ({', '.join(roll.edge)} down): "
-            f"a corner {100 * roll.lift:.1f} cm up at {roll.worst_s:.3f} s")))
+            f"a corner {100 * roll.lift:.1f} cm up at {roll.worst_s:.3f} s"), "roll"))
     for o in overhangs or []:
         dx, dy = o.direction
         found.append((o.start_s, (
             f"centre of mass leaves the support of {' and '.join(o.feet)} (the feet alone "
             f"carry the body): {100 * o.distance:.1f} cm outside at worst, at "
-            f"{o.worst_s:.3f} s, towards world ({dx:+.2f}, {dy:+.2f})")))
+            f"{o.worst_s:.3f} s, towards world ({dx:+.2f}, {dy:+.2f})"), "balance"))
     for slide in slides or []:
         found.append((slide.first_s, (
             f"{slide.foot} slides while loaded (>= {slide.min_force:.0f} N since "
-            f"{slide.start_s:.3f} s): {100 * slide.distance:.1f} cm by {slide.end_s:.3f} s")))
+            f"{slide.start_s:.3f} s): {100 * slide.distance:.1f} cm by {slide.end_s:.3f} s"),
+            "slide"))
     for p in phases:
         if p["result"] == "abort":
-            found.append((p["end_s"], f"phase '{p['phase']}' aborted: {p['reason'] or '?'}"))
+            found.append((p["end_s"], f"phase '{p['phase']}' aborted: {p['reason'] or '?'}",
+                          "abort"))
         elif p["result"] == "interrupted":
-            found.append((p["end_s"], f"phase '{p['phase']}': {p['reason']}"))
+            found.append((p["end_s"], f"phase '{p['phase']}': {p['reason']}", "abort"))
     series = [
         ("/truth/base", run.truth_position),
         ("/estimate/base", run.estimate_position),
@@ -427,7 +429,7 @@ def findings(run: RunData, phases: list[dict[str, Any]], torque: dict[str, Any],
         if len(s):
             hit = _first_nonfinite(name, s.t, s.v)
             if hit:
-                found.append(hit)
+                found.append((*hit, "nonfinite"))
     for name, joints in (
         ("/joint_states", run.joint_states),
         ("/joint_commands", run.joint_commands),
@@ -436,7 +438,7 @@ def findings(run: RunData, phases: list[dict[str, Any]], torque: dict[str, Any],
             values = np.hstack([joints.position, joints.velocity, joints.effort])
             hit = _first_nonfinite(name, joints.t, values)
             if hit:
-                found.append(hit)
+                found.append((*hit, "nonfinite"))
     for name in torque["at_limit"]:
         entry = torque["joints"][name]
         found.append(
@@ -444,18 +446,20 @@ def findings(run: RunData, phases: list[dict[str, Any]], torque: dict[str, Any],
                 entry["first_at_limit_s"],
                 f"joint {name} reaches its torque limit ({entry['limit']:g}), "
                 f"{entry['time_at_limit_s']:.3f} s at the limit in total",
+                "torque",
             )
         )
     for t, message in run.operator_inputs[:MAX_OPERATOR_FINDINGS]:
         text = json.dumps(message, separators=(",", ":"))
-        found.append((t, f"operator input {text[:60] + '...' if len(text) > 60 else text}"))
+        found.append((t, f"operator input {text[:60] + '...' if len(text) > 60 else text}",
+                      "input"))
     end = run.end_s if run.end_s is not None else 0.0
     if run.run_summary is None:
         state = "recovered from an interrupted file" if not run.info.finished else "finished"
         active = phases[-1]["phase"] if phases and phases[-1]["result"] == "open" else None
         during = f" during phase '{active}'" if active else ""
-        found.append((end, f"log ends{during} without a run summary ({state})"))
+        found.append((end, f"log ends{during} without a run summary ({state})", "end"))
     elif not run.run_summary.get("success"):
-        found.append((end, f"run failed: {run.run_summary.get('reason', '')}"))
+        found.append((end, f"run failed: {run.run_summary.get('reason', '')}", "end"))
     found.sort(key=lambda item: item[0])
-    return [{"time_s": t, "what": what} for t, what in found]
+    return [{"time_s": t, "what": what, "kind": kind} for t, what, kind in found]

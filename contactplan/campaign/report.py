@@ -31,7 +31,8 @@ def summarize(outcomes: list[dict[str, Any]], parameters: dict[str, Any]) -> dic
     n = len(outcomes)
     k = sum(1 for o in outcomes if o["success"])
     failures = [
-        {"seed": o["seed"], "phase": o["phase"], "reason": o["reason"], "ended": o["ended"]}
+        {"seed": o["seed"], "phase": o["phase"], "reason": o["reason"], "ended": o["ended"],
+         "signs": o.get("signs", [])}
         for o in outcomes
         if not o["success"]
     ]
@@ -80,6 +81,8 @@ def text_report(summary: dict[str, Any], rerun: str) -> str:
         )
         for f in summary["failures"]:
             lines.append(f"  seed {f['seed']:>5}  {f['phase']}: {f['reason']}  [{f['ended']}]")
+            lines += [f"{'':14}{sign['time_s']:.2f} s  {sign['what']}"
+                      for sign in f.get("signs", [])]
         lines.append("re-run one alone: " + rerun.format(seed=summary["failures"][0]["seed"]))
     return "\n".join(lines)
 

@@ -24,6 +24,17 @@ from contactplan.spec.project import LoadedTask, load_task
 
 # Outcome keys that differ between two runs of the same trial (timing only).
 NONDETERMINISTIC = ("wall_time_s", "real_time_factor")
+# Replay findings of the physical kinds (analysis/summary.py) a failed trial reports from the
+# last SIGNS_WINDOW seconds before it stopped: how the body went, not only where it stopped.
+SIGN_KINDS = ("roll", "slide", "balance", "torque")
+SIGNS_WINDOW = 3.0  # [s]
+
+
+def signs_before(findings: list[dict[str, Any]], end: float,
+                 window: float = SIGNS_WINDOW) -> list[dict[str, Any]]:
+    """The physical findings (`SIGN_KINDS`) in the `window` seconds up to `end`, in order."""
+    return [{"time_s": f["time_s"], "what": f["what"]} for f in findings
+            if f.get("kind") in SIGN_KINDS and end - window <= f["time_s"] <= end]
 
 
 @lru_cache(maxsize=4)
@@ -93,6 +104,12 @@ def run_trial(
             sim_time_s=summary.sim_time_s,
             torque_clip_ratio=summary.torque_clip_ratio,
         )
+        if not summary.success:
+            from contactplan.analysis.summary import summarize
+
+            stop = next((e.time for e in result.events if e.event == "abort"),
+                        summary.sim_time_s)
+            outcome["signs"] = signs_before(summarize(out_dir / "run.mcap")["findings"], stop)
     except Exception as exc:  # reported, never raised: see the module docstring
         outcome["reason"] = f"exception: {type(exc).__name__}: {exc}"
         outcome["traceback"] = traceback.format_exc(limit=8)
