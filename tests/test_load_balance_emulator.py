@@ -16,27 +16,21 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 import pytest
+from squat_stand import standing_squat
 
 from contactplan.emulator.faults import Faults, InertiaError, write_perturbed_urdf
 from contactplan.log.reader import read_messages
-from contactplan.plan.planner import plan_task
 from contactplan.run import execute
-from contactplan.spec.project import LoadedTask, load_task
+from contactplan.spec.project import LoadedTask
 from contactplan.spec.task import LoadBalanceSpec
 
-ROOT = Path(__file__).resolve().parents[1]
 ERROR = {"utorso": InertiaError(com_offset=(0.0, 0.06, 0.0))}
 HOLD = 5.0  # s the standing phase is held (after the 1 s settle)
 
 
 @pytest.fixture(scope="module")
 def standing() -> tuple[LoadedTask, dict]:
-    loaded = load_task(ROOT / "tests" / "data" / "squat_task.yaml")
-    phases = list(loaded.task.phases)
-    phases[0] = phases[0].model_copy(update={"hold": HOLD})
-    loaded = dataclasses.replace(loaded, task=loaded.task.model_copy(update={"phases": phases}))
-    plan, _ = plan_task(loaded, workers=1)
-    return loaded, plan
+    return standing_squat(HOLD)
 
 
 def _com_error(standing: tuple[LoadedTask, dict], balance: LoadBalanceSpec | None,

@@ -12,30 +12,23 @@ nominal stand, with the same check on, does not stop. About 15 s of CPU.
 
 from __future__ import annotations
 
-import dataclasses
 from pathlib import Path
 
 import pytest
+from squat_stand import standing_squat
 
 from contactplan.emulator.faults import ContactLoss, Faults
 from contactplan.log.reader import read_messages
-from contactplan.plan.planner import plan_task
 from contactplan.run import execute
-from contactplan.spec.project import LoadedTask, load_task
+from contactplan.spec.project import LoadedTask
 
-ROOT = Path(__file__).resolve().parents[1]
 LOSS_AT = 2.0  # [s]
 HOLD = 4.0  # [s] the standing phase, after the 1 s settle
 
 
 @pytest.fixture(scope="module")
 def standing() -> tuple[LoadedTask, dict]:
-    loaded = load_task(ROOT / "tests" / "data" / "squat_task.yaml")
-    phases = list(loaded.task.phases)
-    phases[0] = phases[0].model_copy(update={"hold": HOLD})
-    loaded = dataclasses.replace(loaded, task=loaded.task.model_copy(update={"phases": phases}))
-    plan, _ = plan_task(loaded, workers=1)
-    return loaded, plan
+    return standing_squat(HOLD)
 
 
 def test_a_foot_whose_ground_vanishes_is_a_lost_contact(standing: tuple[LoadedTask, dict],
