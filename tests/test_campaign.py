@@ -227,6 +227,22 @@ def test_a_failed_trial_reports_the_physical_findings_of_its_last_seconds() -> N
     assert signs_before(findings, 53.0) == [
         {"time_s": 51.7, "what": "r_foot rolls onto an edge"},
         {"time_s": 52.4, "what": "centre of mass leaves"}]
+    unplanned = [  # the replay's unplanned_contacts: only those lasting into the window
+        {"link": "head", "body": "post", "obstacle": True, "start_s": 20.0, "end_s": 49.9,
+         "peak_force": 300.0},
+        {"link": "utorso", "body": "rail", "obstacle": True, "start_s": 12.0, "end_s": 53.0,
+         "peak_force": 3294.0},
+        {"link": "l_hand", "body": "dash", "obstacle": False, "start_s": 51.9, "end_s": 52.0,
+         "peak_force": 80.0},
+        {"link": "r_hand", "body": "dash", "obstacle": False, "start_s": 53.2, "end_s": 54.0,
+         "peak_force": 80.0}]
+    assert signs_before(findings, 53.0, unplanned=unplanned) == [
+        {"time_s": 50.0, "what": "utorso presses on rail, an obstacle, since 12.000 s: up to "
+                                 "3294 N"},
+        {"time_s": 51.7, "what": "r_foot rolls onto an edge"},
+        {"time_s": 51.9, "what": "l_hand presses on dash, not a contact of the plan, since "
+                                 "51.900 s: up to 80 N"},
+        {"time_s": 52.4, "what": "centre of mass leaves"}]
     text = text_report(summarize([{"seed": 2, "success": False, "phase": "move", "reason": "r",
                                    "ended": "safe_hold",
                                    "signs": signs_before(findings, 53.0)}], {}), "{seed}")

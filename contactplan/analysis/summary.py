@@ -33,6 +33,7 @@ from contactplan.analysis.rundata import (
     load_run,
 )
 from contactplan.analysis.slides import Slide, foot_slides
+from contactplan.analysis.unplanned import UnplannedContact, grouped, unplanned_contacts
 
 CONTACT_MERGE_GAP_S = 0.05
 MAX_OPERATOR_FINDINGS = 10
@@ -51,6 +52,7 @@ def summarize_run(run: RunData) -> dict[str, Any]:
     slides = foot_slides(run)
     rolls = foot_rolls(run)
     balance, overhangs = balance_section(run, phases)
+    unplanned = unplanned_contacts(run)
     summary: dict[str, Any] = {
         "file": str(run.path),
         "success": bool(rs["success"]) if rs else False,
@@ -72,7 +74,8 @@ def summarize_run(run: RunData) -> dict[str, Any]:
         "foot_slides": [dataclasses.asdict(slide) for slide in slides],
         "foot_rolls": [dataclasses.asdict(roll) for roll in rolls],
         "balance": balance,
-        "findings": findings(run, phases, torque, slides, overhangs, rolls),
+        "unplanned_contacts": [dataclasses.asdict(c) for c in unplanned],
+        "findings": findings(run, phases, torque, slides, overhangs, rolls, unplanned),
     }
     return clean(summary)
 
@@ -395,10 +398,19 @@ def _first_nonfinite(name: str, t: np.ndarray, values: np.ndarray) -> tuple[floa
 def findings(run: RunData, phases: list[dict[str, Any]], torque: dict[str, Any],
              slides: list[Slide] | None = None,
              overhangs: list[Overhang] | None = None,
-             rolls: list[Roll] | None = None) -> list[dict]:
+             rolls: list[Roll] | None = None,
+             unplanned: list[UnplannedContact] | None = None) -> list[dict]:
     """Time-ordered events a user looks at first: aborts, divergence, torque limits, loaded
-    feet sliding or rolling onto an edge, the centre of mass leaving the feet, the end."""
+    feet sliding or rolling onto an edge, the centre of mass leaving the feet, contacts the
+    plan did not ask for, the end."""
     found: list[tuple[float, str, str]] = []
+    for c in grouped(unplanned or []):
+        what = "an obstacle" if c["obstacle"] else "not a contact of the plan"
+        times = "" if c["intervals"] == 1 else f" in {c['intervals']} intervals"
+        found.append((c["first_s"], (
+            f"{c['link']} presses on {c['body']}, {what}, from '{c['phase']}' on: "
+            f"{c['duration_s']:.2f} s{times}, up to {c['peak_force']:.0f} N at "
+            f"{c['peak_s']:.3f} s"), "unplanned"))
     for roll in rolls or []:
         found.append((roll.first_s, (
             f"{roll.foot} rolls onto an edge while loaded ({', '.join(roll.edge)} down): "

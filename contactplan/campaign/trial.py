@@ -30,11 +30,23 @@ SIGN_KINDS = ("roll", "slide", "balance", "torque")
 SIGNS_WINDOW = 3.0  # [s]
 
 
-def signs_before(findings: list[dict[str, Any]], end: float,
-                 window: float = SIGNS_WINDOW) -> list[dict[str, Any]]:
-    """The physical findings (`SIGN_KINDS`) in the `window` seconds up to `end`, in order."""
-    return [{"time_s": f["time_s"], "what": f["what"]} for f in findings
-            if f.get("kind") in SIGN_KINDS and end - window <= f["time_s"] <= end]
+def signs_before(findings: list[dict[str, Any]], end: float, window: float = SIGNS_WINDOW,
+                 unplanned: list[dict[str, Any]] | None = None) -> list[dict[str, Any]]:
+    """The physical findings (`SIGN_KINDS`) in the `window` seconds up to `end`, and the
+    replay's `unplanned_contacts` that last into that window (at the window's start when
+    they began before it: a torso pressing on a roof rail for 40 s is a sign of the fall at
+    its end), in order."""
+    start = end - window
+    signs = [{"time_s": f["time_s"], "what": f["what"]} for f in findings
+             if f.get("kind") in SIGN_KINDS and start <= f["time_s"] <= end]
+    for c in unplanned or []:
+        if c["end_s"] < start or c["start_s"] > end:
+            continue
+        what = "an obstacle" if c["obstacle"] else "not a contact of the plan"
+        signs.append({"time_s": max(c["start_s"], start), "what": (
+            f"{c['link']} presses on {c['body']}, {what}, since {c['start_s']:.3f} s: up to "
+            f"{c['peak_force']:.0f} N")})
+    return sorted(signs, key=lambda sign: sign["time_s"])
 
 
 @lru_cache(maxsize=4)
@@ -109,7 +121,9 @@ def run_trial(
 
             stop = next((e.time for e in result.events if e.event == "abort"),
                         summary.sim_time_s)
-            outcome["signs"] = signs_before(summarize(out_dir / "run.mcap")["findings"], stop)
+            replay = summarize(out_dir / "run.mcap")
+            outcome["signs"] = signs_before(replay["findings"], stop,
+                                            unplanned=replay["unplanned_contacts"])
     except Exception as exc:  # reported, never raised: see the module docstring
         outcome["reason"] = f"exception: {type(exc).__name__}: {exc}"
         outcome["traceback"] = traceback.format_exc(limit=8)
