@@ -437,19 +437,23 @@ def plan_summary(document: dict) -> dict:
             "best_cost": min((c["pose_cost"] for c in feasible), default=None),
             "solve_time": sum(c["solve_time"] for c in phase["candidates"]),
         })
-    from contactplan.plan.planfile import colliding_moves, unreachable_swings
+    from contactplan.plan.planfile import colliding_moves, colliding_swings, unreachable_swings
 
+    strip = ("clearance_q",)  # a configuration: in the plan file, not the summary
     return {"task": document["task"], "sequence": document["sequence"],
             "total_cost": document["total_cost"], "phases": phases,
             "planning_time": document.get("planning_time"),
             "colliding_moves": colliding_moves(document),
-            "unreachable_swings": unreachable_swings(document)}
+            "unreachable_swings": [{k: v for k, v in s.items() if k not in strip}
+                                   for s in unreachable_swings(document)],
+            "colliding_swings": [{k: v for k, v in s.items() if k not in strip}
+                                 for s in colliding_swings(document)]}
 
 
 def warn_colliding_moves(document: dict) -> None:
     """Say on stderr which moves of the chosen sequence the planner could not make clear, and
     which swings the limb cannot follow."""
-    from contactplan.plan.planfile import colliding_moves, unreachable_swings
+    from contactplan.plan.planfile import colliding_moves, colliding_swings, unreachable_swings
 
     for swing in unreachable_swings(document):
         limits = ", ".join(swing["joints_at_limit"])
@@ -459,6 +463,14 @@ def warn_colliding_moves(document: dict) -> None:
                    f"from it {100 * swing['at']:.0f} % of the way{why}; the foot will come down "
                    "early and land short (lower the clearance, or choose a landing the limb "
                    "reaches with its joints off their limits)", err=True)
+
+    for swing in colliding_swings(document):
+        where = f" ({swing['clearance_pair']})" if swing["clearance_pair"] else ""
+        typer.echo(f"warning: the swing of {swing['swing']} ({swing['from']} -> {swing['to']}) "
+                   f"passes {-100 * swing['clearance']:.1f} cm into the environment (exact "
+                   f"geometry){where} {100 * swing['clearance_at']:.0f} % of the way, the body "
+                   "still on its support pose; the limb's own clearance at lift-off and landing: "
+                   f"{100 * swing['clearance_ends']:.1f} cm", err=True)
 
     for move in colliding_moves(document):
         where = f" ({move['pair']})" if move["pair"] else ""

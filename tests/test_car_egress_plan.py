@@ -156,6 +156,37 @@ def test_the_torso_rests_on_the_bar_without_sinking_into_it(loaded: LoadedTask,
         p.disconnect(cid)
 
 
+def test_the_seated_swing_puts_the_thigh_into_the_seat_frame_and_pybullet_agrees(
+        loaded: LoadedTask, plan: dict) -> None:
+    """The plan's swing check follows each swing's arc with the limb, the body on its support
+    pose, and measures the limb's closest approach (exact geometry): the seated right thigh
+    ends 2-3 cm into the seat frame, deeper than in the landing pose itself (the emulator: the
+    thigh presses on the frame with ~400 N as the foot lands short), and the left foot's swing
+    stays clear. PyBullet, on the URDF's primitives, measures the same at that configuration
+    within 2 mm."""
+    seated = next(t for t in plan["transitions"] if t["from"] == "sit")["swing_checks"][0]
+    left = next(t for t in plan["transitions"] if t["from"] == "move_right_inside")[
+        "swing_checks"][0]
+    assert seated["clearance_pair"] == "r_uleg/seat_frame"
+    assert -0.04 < seated["clearance"] < seated["clearance_ends"] - 0.005
+    assert left["clearance"] > 0.0
+    cid = p.connect(p.DIRECT)
+    try:
+        bodies = build_environment(cid, loaded.environment)
+        robot = RobotBody.load(cid, loaded.urdf_path)
+        frame = next(b for b, name in bodies.items() if name == "seat_frame")
+        thigh = next(j for j in range(p.getNumJoints(robot.body, physicsClientId=cid))
+                     if p.getJointInfo(robot.body, j, physicsClientId=cid)[12] == b"r_uleg")
+        q = np.array(seated["clearance_q"])
+        q[3:7] /= np.linalg.norm(q[3:7])
+        robot.place(q)
+        points = p.getClosestPoints(robot.body, frame, 0.1, linkIndexA=thigh,
+                                    physicsClientId=cid)
+        assert abs(min(pt[8] for pt in points) - seated["clearance"]) < 0.002
+    finally:
+        p.disconnect(cid)
+
+
 def test_the_chest_lies_on_the_bar_face_not_above_it(loaded: LoadedTask, plan: dict) -> None:
     """A free point contact is on its face's rectangle, not merely its plane: pinocchio's
     chest frame, against the bar box of the environment file, is on the back face within

@@ -79,6 +79,25 @@ def test_swings_the_limb_cannot_follow_are_reported() -> None:
                                              "reach_error": 0.07}]
 
 
+def test_swings_passing_deeper_than_their_ends_are_reported() -> None:
+    """Judged against the limb's own clearance at lift-off and landing: a thigh 1.8 cm into
+    a seat frame in the landing pose that ends its swing 2.4 cm in is reported, one 2.1 cm
+    in is not (within 5 mm), nor a swing clear of everything, nor a plan without clearances."""
+    from contactplan.plan.planfile import colliding_swings
+
+    check = {"swing": "r_foot", "frame": "r_foot_sole", "reach_error": 0.07, "at": 0.8,
+             "joints_at_limit": [], "clearance_at": 1.0, "clearance_pair": "r_uleg/seat_frame",
+             "clearance_ends": -0.018, "clearance_q": [0.0]}
+    document = {"transitions": [
+        {"from": "a", "to": "b", "swing_checks": [dict(check, clearance=-0.024)]},
+        {"from": "b", "to": "c", "swing_checks": [dict(check, clearance=-0.021)]},
+        {"from": "c", "to": "d", "swing_checks": [dict(check, clearance=0.015,
+                                                       clearance_ends=0.02)]},
+        {"from": "d", "to": "e", "swing_checks": [{"swing": "l_foot", "reach_error": 0.0}]}]}
+    assert colliding_swings(document) == [{"from": "a", "to": "b", **check,
+                                           "clearance": -0.024}]
+
+
 def test_moves_still_colliding_are_reported() -> None:
     """A move counts by its path through its via poses when it has feasible ones, else by
     its straight blend; it is reported when it goes deeper into the environment than both of

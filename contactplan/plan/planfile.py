@@ -175,3 +175,21 @@ def unreachable_swings(document: dict[str, Any]) -> list[dict[str, Any]]:
             if check["reach_error"] > SWING_REACH_TOLERANCE:
                 out.append({"from": transition["from"], "to": transition["to"], **check})
     return out
+
+
+def colliding_swings(document: dict[str, Any]) -> list[dict[str, Any]]:
+    """The swings of the chosen sequence whose limb, following the arc, passes into the
+    environment deeper than it already is at lift-off or in the landing pose (by
+    MOVE_DEPTH_TOLERANCE; `swing_checks` with a `clearance`, exact geometry): the body stays
+    on its support pose while the limb swings, so a landing pose clear of a seat edge can
+    still have the thigh hit it on the way. One entry per swing: `from`, `to` and the
+    check's record."""
+    out = []
+    for transition in document.get("transitions", []):
+        for check in transition.get("swing_checks", []):
+            clearance = check.get("clearance")
+            if clearance is None:
+                continue
+            if clearance < min(0.0, check["clearance_ends"]) - MOVE_DEPTH_TOLERANCE:
+                out.append({"from": transition["from"], "to": transition["to"], **check})
+    return out

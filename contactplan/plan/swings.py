@@ -13,6 +13,8 @@ are at a limit there.
 
 from __future__ import annotations
 
+import dataclasses
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
@@ -21,6 +23,7 @@ import pinocchio as pin
 from scipy.optimize import least_squares
 
 from contactplan.control.motions import slerp, swing_path
+from contactplan.model.exact_collision import Clearance
 from contactplan.model.robot import RobotModel
 from contactplan.plan.candidates import CandidateDescriptor
 from contactplan.plan.evaluate import Context, build_problem
@@ -37,18 +40,39 @@ RETRY_MISS = 0.002  # m: an arc point missed by more is solved again from both e
 
 
 @dataclass(frozen=True)
+class SwingClearance:
+    """The limb's closest approach to the environment along a swing's arc (exact geometry,
+    the limb's own links only: the body stays where the swing starts)."""
+
+    distance: float  # m, negative: penetration depth
+    at: float  # where along the arc, 0 (lift-off) .. 1 (touchdown)
+    pair: str | None  # link/body
+    ends: float  # m, the limb's own clearance at lift-off or in the landing pose, the smaller
+    q: list[float]  # the configuration there (the body at the swing's start, the limb on the arc)
+
+
+@dataclass(frozen=True)
 class SwingReach:
-    """The worst point of one swing's arc: how far the limb stays from it, where, and why."""
+    """The worst point of one swing's arc: how far the limb stays from it, where, and why;
+    with `clearance` when it was measured."""
 
     swing: str  # the task's point (a foot name, or a hand point)
     frame: str
     error: float  # m, the largest distance between the frame and its arc
     at: float  # where along the arc, 0 (lift-off) .. 1 (touchdown)
     limits: tuple[str, ...]  # joints at a limit there
+    clearance: SwingClearance | None = None
 
     def as_record(self) -> dict[str, Any]:
-        return {"swing": self.swing, "frame": self.frame, "reach_error": self.error,
-                "at": self.at, "joints_at_limit": list(self.limits)}
+        record: dict[str, Any] = {"swing": self.swing, "frame": self.frame,
+                                  "reach_error": self.error, "at": self.at,
+                                  "joints_at_limit": list(self.limits)}
+        if self.clearance is not None:
+            c = self.clearance
+            record.update({"clearance": c.distance, "clearance_at": c.at,
+                           "clearance_pair": c.pair, "clearance_ends": c.ends,
+                           "clearance_q": c.q})
+        return record
 
 
 def limb_joints(robot: RobotModel, frame: str) -> list[int]:
@@ -120,13 +144,38 @@ def _closest(limb: _Limb, target: np.ndarray, rotation: np.ndarray | None,
     return best
 
 
+# the limb's clearance to the environment at a configuration: distance [m] and link/body
+ClearanceOf = Callable[[np.ndarray], Clearance]
+
+
+def limb_clearance(ctx: Context, frame: str, contacts: list[ContactTarget]) -> ClearanceOf:
+    """The exact clearance of the links of `frame`'s limb (`limb_joints`) to the environment,
+    a planar contact's link and its neighbours left out against its own body (a sole on the
+    floor it lifts from or lands on), as `ExactCollision.contact_skip` does for a pose."""
+    joints = set(limb_joints(ctx.robot, frame))
+    exact = ctx.exact
+    contact_skip = exact.contact_skip([(c.frame, c.kind, c.surface.body) for c in contacts])
+
+    def skip(index: int, body: str) -> bool:
+        return exact.joints[index] not in joints or contact_skip(index, body)
+
+    def measure(q: np.ndarray) -> Clearance:
+        ctx.robot.update(q)
+        return exact.clearance(skip)
+
+    return measure
+
+
 def swing_reach(robot: RobotModel, motion: SwingMotion, start: ContactTarget | None,
-                end: ContactTarget, q_start: np.ndarray, q_end: np.ndarray) -> SwingReach:
+                end: ContactTarget, q_start: np.ndarray, q_end: np.ndarray,
+                clearance_of: ClearanceOf | None = None) -> SwingReach:
     """Follow `motion`'s arc from the frame's place at `q_start` (the pose the swing starts
     from: the support pose, or the phase's pose) to its place at `q_end` (the next phase's
     pose), moving only the limb's joints, and report the worst distance to the arc. Each arc
     point is solved from the previous point's joints, and where that misses it, also from
-    both ends' (the limb can switch between two ways of reaching)."""
+    both ends' (the limb can switch between two ways of reaching). With `clearance_of`, also
+    the limb's closest approach to the environment on the way, and its own clearance at the
+    two ends (lift-off in `q_start`, the landing in `q_end`) to judge it against."""
     limb = _Limb(robot, end.frame, q_start)  # the body stays where the swing starts
     # the arc's ends: where the frame is in the start pose, and where it lands in its own
     a = limb.placement(q_start[limb.rows]).copy()
@@ -137,6 +186,7 @@ def swing_reach(robot: RobotModel, motion: SwingMotion, start: ContactTarget | N
     scale = ORIENTATION_SCALE * float(np.sqrt(motion.orientation_weight))
     x = q_start[limb.rows].copy()
     worst = SwingReach(motion.swing, end.frame, 0.0, 0.0, ())
+    nearest: tuple[Clearance, float, np.ndarray] | None = None
     for s in np.linspace(0.0, 1.0, SWING_SAMPLES + 1)[1:]:
         target, _ = swing_path(a.translation, b.translation, normal_a, end.surface.normal,
                                motion.lift, motion.clearance, float(s), 1.0)
@@ -149,7 +199,17 @@ def swing_reach(robot: RobotModel, motion: SwingMotion, start: ContactTarget | N
             miss = float(np.linalg.norm(target - limb.placement(x).translation))
         if miss > worst.error:
             worst = SwingReach(motion.swing, end.frame, miss, float(s), limb.at_limit(x))
-    return worst
+        if clearance_of is not None:
+            q = limb.q.copy()  # placement() above left the limb at x
+            found = clearance_of(q)
+            if nearest is None or found.distance < nearest[0].distance:
+                nearest = (found, float(s), q)
+    if clearance_of is None or nearest is None:
+        return worst
+    ends = min(clearance_of(q_start).distance, clearance_of(q_end).distance)
+    found, at, q = nearest
+    return dataclasses.replace(worst, clearance=SwingClearance(
+        found.distance, at, found.pair, ends, [float(v) for v in q]))
 
 
 def swing_checks(ctx: Context, loaded: LoadedTask, descriptors: dict[str, CandidateDescriptor],
@@ -174,9 +234,10 @@ def swing_checks(ctx: Context, loaded: LoadedTask, descriptors: dict[str, Candid
             if end is None:  # a swing to no contact of the next phase: nothing to reach
                 continue
             begin = next((c for c in here.contacts if c.name == motion.swing), None)
+            touching = here.contacts + there.contacts  # either end's may touch
             checks.append(swing_reach(ctx.robot, motion, begin, end, unit_quaternion(start),
-                                      unit_quaternion(records[sequence[k + 1]]["q"])
-                                      ).as_record())
+                                      unit_quaternion(records[sequence[k + 1]]["q"]),
+                                      limb_clearance(ctx, end.frame, touching)).as_record())
         entry["swing_checks"] = checks
 
 
