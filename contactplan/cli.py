@@ -264,6 +264,10 @@ def run(
         typer.echo(f"  pelvis tracking  {summary.pelvis_tracking_rms * 100:.1f} cm RMS")
         typer.echo(f"  estimator error  {summary.estimator_rms * 100:.1f} cm RMS, "
                    f"{summary.estimator_max * 100:.1f} cm max")
+        touched = "; ".join(f"{c['link']} on {c['body']} {c['duration_s']:.1f} s from "
+                            f"{c['first_s']:.1f} s, up to {c['peak_force']:.0f} N"
+                            for c in summary.obstacle_contacts)
+        typer.echo(f"  obstacles        {touched or 'none touched'}")
         typer.echo(f"  simulated {summary.sim_time_s:.1f} s in {summary.wall_time_s:.1f} s "
                    f"(real-time factor {summary.real_time_factor:.1f})")
         typer.echo(f"  log              {out / 'run.mcap'}")

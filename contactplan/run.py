@@ -16,6 +16,7 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
+from contactplan.analysis.unplanned import FORCE_SHARE
 from contactplan.control.executor import ExecutionResult, Executor, TickRecord
 from contactplan.control.hardware import Hardware
 from contactplan.control.inputs import OperatorInputs
@@ -47,15 +48,49 @@ class RunSummary:
     real_time_factor: float
     final_contacts: list[dict[str, Any]] = field(default_factory=list)
     torque_clip_ratio: float = 0.0
+    obstacle_contacts: list[dict[str, Any]] = field(default_factory=list)
 
     def as_dict(self) -> dict[str, Any]:
         return dict(self.__dict__)
 
 
+class ObstacleTally:
+    """Which robot links pressed on obstacles during the run, for how long and how hard,
+    from the contacts the recorder logs (every CONTACT_PERIOD ticks). A pair is listed once
+    its force reached `least` [N] (the replay's grazing threshold, `analysis/unplanned.py`)."""
+
+    def __init__(self, obstacles: set[str], least: float, period: float) -> None:
+        self.obstacles = obstacles
+        self.least = least
+        self.period = period
+        self.pairs: dict[tuple[str, str], dict[str, Any]] = {}
+
+    def add(self, t: float, contacts: list[Any]) -> None:
+        forces: dict[tuple[str, str], float] = {}
+        for c in contacts:
+            if c.body in self.obstacles:
+                forces[(c.link, c.body)] = forces.get((c.link, c.body), 0.0) + c.normal_force
+        for (link, body), force in forces.items():
+            if force <= 1.0:  # as the success check counts a touch
+                continue
+            entry = self.pairs.setdefault((link, body), {
+                "link": link, "body": body, "first_s": t, "duration_s": 0.0,
+                "peak_force": 0.0, "peak_s": t})
+            entry["duration_s"] += self.period
+            if force > entry["peak_force"]:
+                entry["peak_force"], entry["peak_s"] = force, t
+
+    def listed(self) -> list[dict[str, Any]]:
+        return sorted((dict(e) for e in self.pairs.values() if e["peak_force"] >= self.least),
+                      key=lambda e: (e["first_s"], e["link"], e["body"]))
+
+
 class _Recorder:
     """Logs every tick (controller side) plus ground truth from the emulator."""
 
-    def __init__(self, logger: RunLogger, emulator: Emulator, robot: RobotModel) -> None:
+    def __init__(self, logger: RunLogger, emulator: Emulator, robot: RobotModel,
+                 obstacles: ObstacleTally | None = None) -> None:
+        self.obstacles = obstacles
         self.log = logger
         self.emulator = emulator
         self.robot = robot
@@ -111,6 +146,8 @@ class _Recorder:
             log.log("/contacts/truth", t, {"contacts": [
                 {"link": c.link, "body": c.body, "normal_force": c.normal_force,
                  "position": c.position, "points": c.points} for c in truth.contacts]})
+            if self.obstacles is not None:
+                self.obstacles.add(t, truth.contacts)
         if self.ticks % TF_PERIOD == 0:
             frames = [("world", name, pose[0], pose[1]) for name, pose in self._poses.items()]
             log.log_tf(t, frames)
@@ -153,12 +190,20 @@ def _phase_durations(result: ExecutionResult) -> dict[str, float]:
 
 
 def judge_success(loaded: LoadedTask, truth: Truth, result: ExecutionResult,
-                  tracking_rms: float, robot: RobotModel) -> tuple[bool, str]:
-    """The task's success criteria, on ground truth at the end of the run."""
+                  tracking_rms: float, robot: RobotModel,
+                  obstacle_contacts: list[dict[str, Any]] | None = None) -> tuple[bool, str]:
+    """The task's success criteria, on ground truth at the end of the run (and the obstacles
+    touched during it, `ObstacleTally.listed`)."""
     task = loaded.task
     success = task.success
     if result.aborted:
         return False, f"aborted: {result.aborted}"
+    if success.obstacle_force_max is not None:
+        hardest = max(obstacle_contacts or [], key=lambda c: c["peak_force"], default=None)
+        if hardest is not None and hardest["peak_force"] > success.obstacle_force_max:
+            return False, (f"{hardest['link']} pressed on {hardest['body']} (an obstacle) with "
+                           f"{hardest['peak_force']:.0f} N > {success.obstacle_force_max:g} N "
+                           f"at {hardest['peak_s']:.2f} s")
     if result.phases_entered != [p.name for p in task.phases]:
         return False, f"entered phases {result.phases_entered}, not all in order"
     assert robot.spec is not None
@@ -235,13 +280,17 @@ def execute(loaded: LoadedTask, plan: dict[str, Any], out_dir: Path, *, gui: boo
         logger.metadata("run", {"task": loaded.task.name, "seed": str(seed)})
         if faults is not None:  # what was injected, for replay and failure analysis
             logger.metadata("faults", {"json": json.dumps(faults.as_dict())})
-        recorder = _Recorder(logger, emulator, robot)
+        obstacles = ObstacleTally({b.name for b in loaded.environment.bodies if b.obstacle},
+                                  FORCE_SHARE * robot.mass * 9.81,
+                                  CONTACT_PERIOD * loaded.task.controller.dt)
+        recorder = _Recorder(logger, emulator, robot, obstacles)
         executor = build_executor(loaded, plan, robot, emulator, recorder, inputs, profile)
         result = executor.run(max_time)
         wall = time.perf_counter() - started
         truth = emulator.truth()
         tracking = float(np.sqrt(np.mean(np.square(recorder.truth_errors))))
-        success, reason = judge_success(loaded, truth, result, tracking, robot)
+        success, reason = judge_success(loaded, truth, result, tracking, robot,
+                                        obstacles.listed())
         est = np.asarray(recorder.estimate_errors)
         summary = RunSummary(
             success=success, reason=reason, phases_entered=result.phases_entered,
@@ -252,6 +301,7 @@ def execute(loaded: LoadedTask, plan: dict[str, Any], out_dir: Path, *, gui: boo
             final_contacts=[{"link": c.link, "body": c.body, "normal_force": c.normal_force}
                             for c in truth.contacts],
             torque_clip_ratio=float(emulator.info().get("clip_ratio", 0.0)),
+            obstacle_contacts=obstacles.listed(),
         )
         logger.log("/run/summary", result.sim_time, {
             "success": summary.success, "reason": summary.reason,

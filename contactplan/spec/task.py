@@ -558,7 +558,7 @@ class PlannerSpec(Spec):
 
 
 class SuccessSpec(Spec):
-    """What must hold at the end of the behaviour."""
+    """What must hold at the end of the behaviour (and, for obstacles, all through it)."""
 
     final_contacts: dict[str, str] = Field(
         default_factory=dict, description="foot or point -> surface it must rest on at the end"
@@ -569,6 +569,10 @@ class SuccessSpec(Spec):
     )
     tilt_max: Positive = Field(0.3, description="pelvis tilt from vertical [rad]")
     pelvis_tracking_rms_max: Positive = Field(0.05, description="RMS pelvis tracking error [m]")
+    obstacle_force_max: NonNegative | None = Field(
+        None, description="largest normal force [N] with which any robot link may press on an "
+        "obstacle (a body the environment marks `obstacle: true`) at any time of the run; "
+        "null: not judged (the run's summary lists the obstacles touched either way)")
 
 
 class ViewSpec(Spec):
