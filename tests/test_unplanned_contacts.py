@@ -101,8 +101,8 @@ def _touches(t: float) -> list[dict[str, object]]:
     return out
 
 
-def write_log(path: Path, files: tuple[str, ...] = ("task", "robot", "environment", "urdf")
-              ) -> None:
+def write_log(path: Path, files: tuple[str, ...] = ("task", "robot", "environment", "urdf"),
+              abort_at: float | None = None) -> None:
     attachments = {"task": ("lean_on_table.yaml", TASK_YAML),
                    "robot": ("robot.yaml", ROBOT_YAML),
                    "environment": ("room.yaml", ENVIRONMENT_YAML),
@@ -115,7 +115,11 @@ def write_log(path: Path, files: tuple[str, ...] = ("task", "robot", "environmen
                        else "application/yaml")
         for k, phase in enumerate(PHASES):
             log.log("/phase", float(k), {"phase": phase, "event": "enter", "reason": ""})
-            log.log("/phase", k + 1.0 - 1e-3, {"phase": phase, "event": "exit", "reason": ""})
+            if abort_at is not None and k + 1 == len(PHASES):
+                log.log("/phase", abort_at, {"phase": phase, "event": "abort", "reason": "tilt"})
+            else:
+                log.log("/phase", k + 1.0 - 1e-3, {"phase": phase, "event": "exit",
+                                                    "reason": ""})
         for k in range(300):
             t = round(k * 0.01, 2)
             log.log("/contacts/truth", t, {"contacts": _touches(t)})
@@ -167,3 +171,12 @@ def test_the_replay_lists_them_among_its_findings(log_path: Path) -> None:
         (2.6, "torso presses on post, an obstacle, from 'stand_again' on: 0.39 s, up to 300 N "
               "at 2.600 s"),
     ]
+
+
+def test_touches_that_begin_after_an_abort_are_the_fall_not_findings(tmp_path: Path) -> None:
+    path = tmp_path / "aborted.mcap"
+    write_log(path, abort_at=2.55)  # the torso's 300 N on the post begins at 2.6 s
+    summary = summarize(path)
+    assert ("torso", "post") in [(c["link"], c["body"]) for c in summary["unplanned_contacts"]]
+    lines = [f["what"] for f in summary["findings"] if f["kind"] == "unplanned"]
+    assert [line.split(" presses")[0] for line in lines] == ["head", "arm"]

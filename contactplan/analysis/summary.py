@@ -404,7 +404,10 @@ def findings(run: RunData, phases: list[dict[str, Any]], torque: dict[str, Any],
     feet sliding or rolling onto an edge, the centre of mass leaving the feet, contacts the
     plan did not ask for, the end."""
     found: list[tuple[float, str, str]] = []
-    for c in grouped(unplanned or []):
+    # after an abort the body falls onto whatever is there: those touches are its landing,
+    # not a finding (they stay in `unplanned_contacts`)
+    stop = min((p["end_s"] for p in phases if p["result"] == "abort"), default=math.inf)
+    for c in grouped([u for u in unplanned or [] if u.start_s <= stop]):
         what = "an obstacle" if c["obstacle"] else "not a contact of the plan"
         times = "" if c["intervals"] == 1 else f" in {c['intervals']} intervals"
         found.append((c["first_s"], (
