@@ -3,8 +3,10 @@
 Run ``python bench/bench_emulator.py [--seconds 5]``. The standing PD (robot.yaml gains plus
 static feed-forward) is the one the emulator tests use (``tests/test_emulator.py``). Reports
 median and p99 wall time per tick in microseconds, split into read (encoders, IMU, foot
-F/T), control law, and write + physics step, and the real-time factor (simulated time /
-wall time). Timings are reported, not asserted.
+F/T), control law, write (torque check and clip) and physics step, and the real-time factor
+(simulated time / wall time). `--solver-iterations N` sets PyBullet's contact solver
+iterations (its default is 50), to see what the physics step alone costs. Timings are
+reported, not asserted.
 """
 
 from __future__ import annotations
@@ -37,6 +39,8 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seconds", type=float, default=5.0, help="simulated time")
     parser.add_argument("--robot", type=Path, default=ROOT / "robots" / "atlas" / "robot.yaml")
+    parser.add_argument("--solver-iterations", type=int, default=None,
+                        help="PyBullet's numSolverIterations (default: PyBullet's, 50)")
     args = parser.parse_args()
 
     source = load_yaml(args.robot)
@@ -44,8 +48,8 @@ def main() -> None:
     urdf = prepare_urdf(spec, locate_urdf(spec, args.robot, source), source)
     q0 = standing_pose(urdf, spec)
     control = StandingPD(spec, urdf, q0)
-    with Emulator(spec, FLAT, q0, urdf=urdf) as emu:
-        reads, laws, steps, ticks = [], [], [], []
+    with Emulator(spec, FLAT, q0, urdf=urdf, solver_iterations=args.solver_iterations) as emu:
+        reads, laws, writes, steps, ticks = [], [], [], [], []
         start = time.perf_counter()
         for _ in range(round(args.seconds / emu.dt)):
             t0 = time.perf_counter()
@@ -54,18 +58,21 @@ def main() -> None:
             tau = control(data.q, data.dq)
             t2 = time.perf_counter()
             emu.write(tau)
-            emu.step()
             t3 = time.perf_counter()
+            emu.step()
+            t4 = time.perf_counter()
             reads.append(t1 - t0)
             laws.append(t2 - t1)
-            steps.append(t3 - t2)
-            ticks.append(t3 - t0)
+            writes.append(t3 - t2)
+            steps.append(t4 - t3)
+            ticks.append(t4 - t0)
         wall = time.perf_counter() - start
         weight = sum(w[2] for w in emu.read().foot_wrench.values())
         print(f"{spec.name}: {len(emu.joint_names)} joints, {emu.steps} ticks of {emu.dt} s")
         _stats("read", reads)
         _stats("control", laws)
-        _stats("write+step", steps)
+        _stats("write", writes)
+        _stats("step", steps)  # PyBullet's stepSimulation, then the base pose and IMU update
         _stats("tick", ticks)
         print(
             f"  real-time factor {emu.time / wall:.1f}x  (sim {emu.time:.1f} s, wall {wall:.2f} s)"
