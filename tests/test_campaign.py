@@ -212,7 +212,22 @@ def test_summary_counts_and_groups_failures() -> None:
     ]
     assert s["failures_by_phase"] == {"sit": 2}
     assert s["worst"]["estimator_max"] == {"value": 0.09, "seed": 1}
+    assert s["worst"]["obstacle_force"] is None  # no trial reported obstacles
     assert s["parameters"] == {"a": 1}
+
+
+def test_the_summary_names_the_hardest_obstacle_contact() -> None:
+    touches = [{"link": "head", "body": "post", "peak_force": 326.0},
+               {"link": "utorso", "body": "rail", "peak_force": 927.0}]
+    outcomes = [
+        {"seed": 4, "success": True, "phase": None, "reason": "ok", "ended": "completed",
+         "obstacle_force": 927.0, "obstacle_contacts": touches},
+        {"seed": 5, "success": True, "phase": None, "reason": "ok", "ended": "completed",
+         "obstacle_force": 0.0, "obstacle_contacts": []},
+    ]
+    s = summarize(outcomes, {})
+    assert s["worst"]["obstacle_force"] == {"value": 927.0, "seed": 4, "contact": "utorso on rail"}
+    assert "worst obstacle force       927 N   (seed 4, utorso on rail)" in text_report(s, "{seed}")
 
 
 def test_a_failed_trial_reports_the_physical_findings_of_its_last_seconds() -> None:

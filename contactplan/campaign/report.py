@@ -23,7 +23,11 @@ def _worst(outcomes: list[dict[str, Any]], key: str) -> dict[str, Any] | None:
     if not rows:
         return None
     row = max(rows, key=lambda o: o[key])
-    return {"value": row[key], "seed": row["seed"]}
+    worst: dict[str, Any] = {"value": row[key], "seed": row["seed"]}
+    if key == "obstacle_force" and row.get("obstacle_contacts"):
+        hardest = max(row["obstacle_contacts"], key=lambda c: c["peak_force"])
+        worst["contact"] = f"{hardest['link']} on {hardest['body']}"
+    return worst
 
 
 def summarize(outcomes: list[dict[str, Any]], parameters: dict[str, Any]) -> dict[str, Any]:
@@ -47,7 +51,7 @@ def summarize(outcomes: list[dict[str, Any]], parameters: dict[str, Any]) -> dic
         "failures_by_end": dict(Counter(f["ended"] for f in failures)),
         "worst": {
             key: _worst(outcomes, key)
-            for key in ("pelvis_tracking_rms", "estimator_rms", "estimator_max")
+            for key in ("pelvis_tracking_rms", "estimator_rms", "estimator_max", "obstacle_force")
         },
     }
 
@@ -70,6 +74,10 @@ def text_report(summary: dict[str, Any], rerun: str) -> str:
             lines.append(
                 f"  worst {label:<20} {worst['value'] * 100:6.1f} cm  (seed {worst['seed']})"
             )
+    worst = summary["worst"].get("obstacle_force")
+    if worst is not None and worst["value"] > 0.0:
+        lines.append(f"  worst obstacle force    {worst['value']:6.0f} N   (seed {worst['seed']}, "
+                     f"{worst['contact']})")
     if summary["failures"]:
         lines.append(
             "failures by phase: "

@@ -115,6 +115,9 @@ def run_trial(
             estimator_max=summary.estimator_max,
             sim_time_s=summary.sim_time_s,
             torque_clip_ratio=summary.torque_clip_ratio,
+            obstacle_contacts=summary.obstacle_contacts,
+            obstacle_force=max((c["peak_force"] for c in summary.obstacle_contacts),
+                               default=0.0),
         )
         if not summary.success:
             from contactplan.analysis.summary import summarize
