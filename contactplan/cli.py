@@ -11,7 +11,7 @@ import os
 import sys
 from collections.abc import Callable
 from pathlib import Path
-from typing import Annotated, TypeVar
+from typing import Annotated, Any, TypeVar
 
 import typer
 
@@ -159,7 +159,7 @@ def run_planner(loaded, out: Path | None, workers: int | None, as_json: bool,
         if not as_json:
             _phase_table(reports)
     if not as_json:
-        warn_colliding_moves(document)
+        warn_colliding_moves(document, collision_margins(loaded))
     target = (out / "plan.json") if out is not None else cache
     if target != cache:
         target.parent.mkdir(parents=True, exist_ok=True)
@@ -188,7 +188,7 @@ def plan(
     loaded = guarded(lambda: load_task(task))
     _output_folder(out)
     document, target = guarded(lambda: run_planner(loaded, out, workers, as_json, render))
-    summary = plan_summary(document)
+    summary = plan_summary(document, collision_margins(loaded))
     if as_json:
         json.dump(summary, sys.stdout, indent=2)
         sys.stdout.write("\n")
@@ -241,7 +241,7 @@ def run(
     else:
         document, _ = guarded(lambda: run_planner(loaded, out, workers, True, False))
     if not as_json:
-        warn_colliding_moves(document)
+        warn_colliding_moves(document, collision_margins(loaded))
         typer.echo("executing on the emulator (headless)..." if not gui else "executing...",
                    err=True)
     faults = None
@@ -429,7 +429,13 @@ def edit(
         editor.stop()
 
 
-def plan_summary(document: dict) -> dict:
+def collision_margins(loaded: Any) -> dict[str, float]:
+    """Each phase's collision margin [m] (0 without a collision cost)."""
+    return {p.name: (p.costs.collision.margin if p.costs.collision is not None
+                     and p.costs.collision.weight > 0 else 0.0) for p in loaded.task.phases}
+
+
+def plan_summary(document: dict, margins: dict[str, float] | None = None) -> dict:
     """The machine-readable summary of a plan."""
     phases = []
     for phase in document["phases"]:
@@ -441,7 +447,12 @@ def plan_summary(document: dict) -> dict:
             "best_cost": min((c["pose_cost"] for c in feasible), default=None),
             "solve_time": sum(c["solve_time"] for c in phase["candidates"]),
         })
-    from contactplan.plan.planfile import colliding_moves, colliding_swings, unreachable_swings
+    from contactplan.plan.planfile import (
+        close_to_obstacles,
+        colliding_moves,
+        colliding_swings,
+        unreachable_swings,
+    )
 
     strip = ("clearance_q",)  # a configuration: in the plan file, not the summary
     return {"task": document["task"], "sequence": document["sequence"],
@@ -451,13 +462,26 @@ def plan_summary(document: dict) -> dict:
             "unreachable_swings": [{k: v for k, v in s.items() if k not in strip}
                                    for s in unreachable_swings(document)],
             "colliding_swings": [{k: v for k, v in s.items() if k not in strip}
-                                 for s in colliding_swings(document)]}
+                                 for s in colliding_swings(document)],
+            "close_to_obstacles": close_to_obstacles(document, margins or {})}
 
 
-def warn_colliding_moves(document: dict) -> None:
-    """Say on stderr which moves of the chosen sequence the planner could not make clear, and
-    which swings the limb cannot follow."""
-    from contactplan.plan.planfile import colliding_moves, colliding_swings, unreachable_swings
+def warn_colliding_moves(document: dict, margins: dict[str, float] | None = None) -> None:
+    """Say on stderr which moves of the chosen sequence the planner could not make clear,
+    which swings the limb cannot follow, and which poses end close to an obstacle."""
+    from contactplan.plan.planfile import (
+        close_to_obstacles,
+        colliding_moves,
+        colliding_swings,
+        unreachable_swings,
+    )
+
+    for pose in close_to_obstacles(document, margins or {}):
+        where = f" ({pose['pair']})" if pose["pair"] else ""
+        typer.echo(f"warning: the pose {pose['pose']} keeps only {100 * pose['clearance']:.1f} "
+                   f"cm from an obstacle{where}, inside half its phase's {100 * pose['margin']:.0f}"
+                   " cm collision margin; a body a few centimetres off its plan touches it",
+                   err=True)
 
     for swing in unreachable_swings(document):
         limits = ", ".join(swing["joints_at_limit"])

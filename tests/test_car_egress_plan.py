@@ -187,6 +187,47 @@ def test_the_seated_swing_puts_the_thigh_into_the_seat_frame_and_pybullet_agrees
         p.disconnect(cid)
 
 
+def test_the_poses_close_to_an_obstacle_are_the_ones_pybullet_finds_close(
+        loaded: LoadedTask, plan: dict) -> None:
+    """Each pose the controller passes through records its exact clearance to the nearest
+    obstacle; PyBullet, on the URDF's primitives, measures the same for that link and body
+    within 2 mm, and the poses the plan reports (`close_to_obstacles`: inside half their
+    phase's collision margin; the collision cost is a hinge) are those PyBullet puts there.
+    On the committed task's plan they include the chosen `move_right_inside` pose, its head
+    ~1 mm from the cage's front post (on the emulator the head rests on the post through
+    the move right)."""
+    from contactplan.cli import collision_margins
+    from contactplan.plan.planfile import close_to_obstacles, passed_poses
+
+    margins = collision_margins(loaded)
+    reported = {p["pose"] for p in close_to_obstacles(plan, margins)}
+    cid = p.connect(p.DIRECT)
+    try:
+        bodies = {name: b for b, name in build_environment(cid, loaded.environment).items()}
+        robot = RobotBody.load(cid, loaded.urdf_path)
+        links = {p.getJointInfo(robot.body, j, physicsClientId=cid)[12].decode(): j
+                 for j in range(p.getNumJoints(robot.body, physicsClientId=cid))}
+        measured = 0
+        for record in passed_poses(plan):
+            if record.get("obstacle_pair") is None:
+                continue  # nothing within reach
+            link, body = record["obstacle_pair"].split("/")
+            q = np.array(record["q"])
+            q[3:7] /= np.linalg.norm(q[3:7])
+            robot.place(q)
+            points = p.getClosestPoints(robot.body, bodies[body], 0.5, linkIndexA=links[link],
+                                        physicsClientId=cid)
+            distance = min(pt[8] for pt in points)
+            assert abs(distance - record["obstacle_clearance"]) < 0.002, record["id"]
+            half = 0.5 * margins[record["id"].split("/")[0]]
+            if abs(distance - half) > 0.002:
+                assert (record["id"] in reported) == (distance < half), record["id"]
+            measured += 1
+        assert measured >= 10
+    finally:
+        p.disconnect(cid)
+
+
 def test_the_chest_lies_on_the_bar_face_not_above_it(loaded: LoadedTask, plan: dict) -> None:
     """A free point contact is on its face's rectangle, not merely its plane: pinocchio's
     chest frame, against the bar box of the environment file, is on the back face within

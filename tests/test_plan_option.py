@@ -98,6 +98,29 @@ def test_swings_passing_deeper_than_their_ends_are_reported() -> None:
                                            "clearance": -0.024}]
 
 
+def test_poses_inside_half_their_margin_from_an_obstacle_are_reported() -> None:
+    """Every pose the controller passes through (chosen, feasible support and via poses;
+    not an infeasible one) is held to half its phase's collision margin from obstacles."""
+    from contactplan.plan.planfile import close_to_obstacles
+
+    def pose(pid: str, clearance: float | None, feasible: bool = True) -> dict:
+        return {"id": pid, "feasible": feasible, "obstacle_clearance": clearance,
+                "obstacle_pair": "head/post"}
+
+    document = {
+        "phases": [{"name": "a", "candidates": [pose("a/0", 0.2)]},
+                   {"name": "b", "candidates": [pose("b/0", 0.001), pose("b/1", 0.0)]}],
+        "sequence": ["a/0", "b/0"],
+        "transitions": [{"from": "a", "to": "b", "support_pose": pose("a/0/support", 0.004),
+                         "via_poses": [{"move": "a>b", "poses": [
+                             {"at": 0.5, "pose": pose("b/0/a>b@0.5", 0.014)},
+                             {"at": 0.25, "pose": pose("b/0/a>b@0.25", -0.1, False)}]}]}]}
+    found = close_to_obstacles(document, {"a": 0.01, "b": 0.05})
+    assert [(p["pose"], p["clearance"], p["margin"]) for p in found] == [
+        ("a/0/support", 0.004, 0.01), ("b/0/a>b@0.5", 0.014, 0.05), ("b/0", 0.001, 0.05)]
+    assert close_to_obstacles(document, {}) == []  # no collision cost: no margin to keep
+
+
 def test_moves_still_colliding_are_reported() -> None:
     """A move counts by its path through its via poses when it has feasible ones, else by
     its straight blend; it is reported when it goes deeper into the environment than both of

@@ -152,7 +152,7 @@ def judge(ctx: Context, problem: PoseProblem, q: np.ndarray) -> dict[str, Any]:
                           " mm (exact geometry)")
     return {"solution": solution, "statics": statics, "errors": errors,
             "penetration": penetration, "penetration_pair": pair, "exact": exact,
-            "violations": violations}
+            "obstacle": obstacle, "violations": violations}
 
 
 def _target(contact, position: np.ndarray) -> np.ndarray:
@@ -228,6 +228,8 @@ def evaluate(ctx: Context, d: CandidateDescriptor, start: Start = None) -> dict[
         "penetration_pair": verdict["penetration_pair"],
         "exact_clearance": verdict["exact"].distance,
         "exact_pair": verdict["exact"].pair,
+        "obstacle_clearance": verdict["obstacle"].distance,
+        "obstacle_pair": verdict["obstacle"].pair,
         "iterations": iterations,
         "torque_policy_attempts": attempts,
         "solve_time": total_time,

@@ -193,3 +193,43 @@ def colliding_swings(document: dict[str, Any]) -> list[dict[str, Any]]:
             if clearance < min(0.0, check["clearance_ends"]) - MOVE_DEPTH_TOLERANCE:
                 out.append({"from": transition["from"], "to": transition["to"], **check})
     return out
+
+
+def passed_poses(document: dict[str, Any]) -> list[dict[str, Any]]:
+    """Every pose record of the chosen sequence the controller passes through, in order: the
+    chosen candidates, the feasible support poses and the feasible via poses."""
+    by_id = {c["id"]: c for phase in document.get("phases", []) for c in phase["candidates"]}
+    sequence = document.get("sequence", [])
+    transitions = document.get("transitions", [])
+    out = []
+    for k, node in enumerate(sequence):
+        if node in by_id:
+            out.append(by_id[node])
+        if k < len(transitions):
+            support = transitions[k].get("support_pose")
+            if support and support.get("feasible"):
+                out.append(support)
+            out += [v["pose"] for move in transitions[k].get("via_poses", [])
+                    for v in move.get("poses", []) if v["pose"].get("feasible")]
+    return out
+
+
+def close_to_obstacles(document: dict[str, Any], margins: dict[str, float]
+                       ) -> list[dict[str, Any]]:
+    """The poses the controller passes through (`passed_poses`) that keep less than half of
+    their phase's collision margin (`margins`: phase name -> margin [m], 0 without a
+    collision cost) from an obstacle, by the exact geometry (`obstacle_clearance`; plans
+    written before it have none): the collision cost is a hinge, so a pose may end inside
+    its margin, and the executed body, centimetres off its plan, then touches the obstacle.
+    Half the margin is what the moves between poses are held to (`plan/paths.py`). One entry
+    per pose: `pose` (its id), `phase`, `clearance` [m], `pair`, `margin` [m]."""
+    out = []
+    for record in passed_poses(document):
+        clearance = record.get("obstacle_clearance")
+        phase = str(record["id"]).split("/")[0]
+        margin = margins.get(phase, 0.0)
+        if clearance is None or margin <= 0.0 or clearance >= 0.5 * margin:
+            continue
+        out.append({"pose": record["id"], "phase": phase, "clearance": float(clearance),
+                    "pair": record.get("obstacle_pair"), "margin": margin})
+    return out

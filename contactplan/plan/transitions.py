@@ -98,6 +98,8 @@ def pose_record(ctx: Context, problem: Any, q: np.ndarray, verdict: dict[str, An
         "penetration": float(verdict["penetration"]),
         "exact_clearance": verdict["exact"].distance,
         "exact_pair": verdict["exact"].pair,
+        "obstacle_clearance": verdict["obstacle"].distance,
+        "obstacle_pair": verdict["obstacle"].pair,
     }
 
 
