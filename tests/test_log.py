@@ -25,6 +25,7 @@ from mcap.reader import make_reader
 
 from contactplan.log import (
     TOPICS,
+    LogPass,
     RunLogger,
     inspect_log,
     read_attachments,
@@ -323,6 +324,24 @@ def _chunk_spans(path: Path) -> tuple[list[tuple[int, int, int]], list[tuple[int
         assert end < start  # disjoint time spans: a message's chunk is known by its time
     attachments = sorted((a.offset + a.length, a.name) for a in summary.attachment_indexes)
     return chunks, attachments
+
+
+def test_one_pass_gives_what_the_separate_readers_give(tmp_path: Path) -> None:
+    """`LogPass` (the replay's single scan): its messages of some topics, and the info,
+    metadata and attachments it fills on the way, equal those of the separate readers, on a
+    finished file and on one cut in its middle."""
+    path = tmp_path / "run.mcap"
+    write_run(path, 300, flush_period_s=0.05)
+    cut = tmp_path / "cut.mcap"
+    cut.write_bytes(path.read_bytes()[: path.stat().st_size // 2])
+    for log in (path, cut):
+        scan = LogPass(log, topics={"/joint_states", "/phase"})
+        messages = list(scan.messages())
+        assert messages == list(read_messages(log, topics={"/joint_states", "/phase"}))
+        assert messages and {m.topic for m in messages} <= {"/joint_states", "/phase"}
+        assert scan.metadata == read_metadata(log)
+        assert scan.attachments == read_attachments(log)
+        assert scan.info == inspect_log(log)
 
 
 def test_truncated_files_yield_every_complete_chunk(tmp_path: Path) -> None:

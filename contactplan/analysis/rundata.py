@@ -22,15 +22,7 @@ from typing import Any
 import numpy as np
 import yaml
 
-from contactplan.log import (
-    LOG_FORMAT,
-    LoggedAttachment,
-    LogInfo,
-    inspect_log,
-    read_attachments,
-    read_messages,
-    read_metadata,
-)
+from contactplan.log import LOG_FORMAT, LoggedAttachment, LogInfo, LogPass
 from contactplan.log.reader import LogFormatError
 
 OPERATOR_TOPIC = "/operator/inputs"
@@ -382,17 +374,15 @@ def load_run(path: str | Path) -> RunData:
         raise NotARunLog(f"{path}: no such file")
     if not path.is_file():
         raise NotARunLog(f"{path}: not a file")
+    acc = _Accumulator()
+    handlers = acc.handlers()
+    scan = LogPass(path, topics=set(handlers))  # one scan: messages, metadata, attachments
+    malformed: Counter[str] = Counter()
+    start = end = None
+    unreadable: ValueError | None = None
     try:
-        info = inspect_log(path)
-        metadata = read_metadata(path)
-        _identify(path, info, metadata)
-        attachments = read_attachments(path)
-        acc = _Accumulator()
-        handlers = acc.handlers()
-        malformed: Counter[str] = Counter()
-        start = end = None
         with _collector_paused():
-            for topic, t, message in read_messages(path, topics=set(handlers)):
+            for topic, t, message in scan.messages():
                 start = t if start is None else start
                 end = t
                 try:
@@ -404,7 +394,13 @@ def load_run(path: str | Path) -> RunData:
     except OSError as error:
         raise NotARunLog(f"{path}: cannot read: {error.strerror or error}") from error
     except ValueError as error:  # undecodable message in an otherwise sound record
-        raise NotARunLog(f"{path}: unreadable log: {error}") from error
+        unreadable = error
+    if unreadable is not None:  # a file that is not a run log says so first
+        probe = LogPass(path).run()  # the whole scan, for its metadata and header
+        _identify(path, probe.info, probe.metadata)
+        raise NotARunLog(f"{path}: unreadable log: {unreadable}") from unreadable
+    info, metadata, attachments = scan.info, scan.metadata, scan.attachments
+    _identify(path, info, metadata)
     m = malformed
     truth = acc.truth_pose.series(m, "/truth/base")
     estimate = acc.estimate.series(m, "/estimate/base")

@@ -226,14 +226,6 @@ def _events(path: str | os.PathLike[str], info: LogInfo) -> Iterator[Event]:
         yield record
 
 
-def inspect_log(path: str | os.PathLike[str]) -> LogInfo:
-    """Scan the whole file: finished or not, how much is recoverable, messages per topic."""
-    info = LogInfo(os.fspath(path))
-    for _ in _events(path, info):
-        pass
-    return info
-
-
 def _decode(channel: Channel, data: bytes) -> dict[str, Any]:
     if channel.message_encoding != "json":
         raise ValueError(
@@ -242,50 +234,82 @@ def _decode(channel: Channel, data: bytes) -> dict[str, Any]:
     return orjson.loads(data)
 
 
+class LogPass:
+    """One scan of a log: `messages()` yields its messages (of `topics`, or all) in log-time
+    order, and fills, as the scan goes, `info` (what `inspect_log` says), `metadata` (by
+    name, a later record of the same name wins) and `attachments` (in file order). A reader
+    that wants all of them (the replay) scans the file once instead of once each.
+
+    Message order is exact when chunks start at non-decreasing times, which `RunLogger`
+    guarantees for non-decreasing simulated time; ties keep file order. Memory holds about
+    two chunks (plus the attachments).
+    """
+
+    def __init__(self, path: str | os.PathLike[str],
+                 topics: str | Iterable[str] | None = None) -> None:
+        self.path = path
+        self.wanted = None if topics is None else {topics} if isinstance(topics, str) \
+            else set(topics)
+        self.info = LogInfo(os.fspath(path))
+        self.metadata: dict[str, dict[str, str]] = {}
+        self.attachments: list[LoggedAttachment] = []
+
+    def messages(self) -> Iterator[LoggedMessage]:
+        pending: list[tuple[int, int, str, bytes, Channel]] = []
+        counter = 0
+        wanted = self.wanted
+
+        def release(before_ns: int | None) -> Iterator[LoggedMessage]:
+            while pending and (before_ns is None or pending[0][0] < before_ns):
+                log_time, _, topic, data, channel = heapq.heappop(pending)
+                yield LoggedMessage(topic, log_time / 1e9, _decode(channel, data))
+
+        for event in _events(self.path, self.info):
+            if isinstance(event, tuple):
+                channel, raw = event
+                if wanted is None or channel.topic in wanted:
+                    heapq.heappush(pending, (raw.log_time, counter, channel.topic, raw.data,
+                                             channel))
+                    counter += 1
+            elif isinstance(event, Chunk):
+                # Later chunks start no earlier than this one: what precedes its start is final.
+                yield from release(event.message_start_time)
+            elif isinstance(event, Attachment):
+                self.attachments.append(LoggedAttachment(event.name, event.media_type,
+                                                         event.data, event.log_time / 1e9))
+            elif isinstance(event, Metadata):
+                self.metadata[event.name] = event.metadata
+        yield from release(None)
+
+    def run(self) -> LogPass:
+        """Scan to the end without keeping any message (for info, metadata, attachments)."""
+        self.wanted = set()
+        for _ in self.messages():
+            pass
+        return self
+
+
+def inspect_log(path: str | os.PathLike[str]) -> LogInfo:
+    """Scan the whole file: finished or not, how much is recoverable, messages per topic."""
+    return LogPass(path).run().info
+
+
 def read_messages(
     path: str | os.PathLike[str], topics: str | Iterable[str] | None = None
 ) -> Iterator[LoggedMessage]:
-    """(topic, log_time_s, message) of every recoverable message, in log-time order.
-
-    Order is exact when chunks start at non-decreasing times, which `RunLogger` guarantees for
-    non-decreasing simulated time; ties keep file order. Memory holds about two chunks.
-    """
-    wanted = None if topics is None else {topics} if isinstance(topics, str) else set(topics)
-    pending: list[tuple[int, int, str, bytes, Channel]] = []
-    counter = 0
-    info = LogInfo(os.fspath(path))
-
-    def release(before_ns: int | None) -> Iterator[LoggedMessage]:
-        while pending and (before_ns is None or pending[0][0] < before_ns):
-            log_time, _, topic, data, channel = heapq.heappop(pending)
-            yield LoggedMessage(topic, log_time / 1e9, _decode(channel, data))
-
-    for event in _events(path, info):
-        if isinstance(event, Chunk):
-            # Later chunks start no earlier than this one: what precedes its start is final.
-            yield from release(event.message_start_time)
-        elif isinstance(event, tuple):
-            channel, raw = event
-            if wanted is None or channel.topic in wanted:
-                heapq.heappush(pending, (raw.log_time, counter, channel.topic, raw.data, channel))
-                counter += 1
-    yield from release(None)
+    """(topic, log_time_s, message) of every recoverable message, in log-time order
+    (`LogPass`)."""
+    return LogPass(path, topics).messages()
 
 
 def read_attachments(path: str | os.PathLike[str]) -> list[LoggedAttachment]:
     """Every complete attachment (task, robot, environment files, plan)."""
-    info = LogInfo(os.fspath(path))
-    return [
-        LoggedAttachment(a.name, a.media_type, a.data, a.log_time / 1e9)
-        for a in _events(path, info)
-        if isinstance(a, Attachment)
-    ]
+    return LogPass(path).run().attachments
 
 
 def read_metadata(path: str | os.PathLike[str]) -> dict[str, dict[str, str]]:
     """Every complete metadata record, by name (a later record of the same name wins)."""
-    info = LogInfo(os.fspath(path))
-    return {m.name: m.metadata for m in _events(path, info) if isinstance(m, Metadata)}
+    return LogPass(path).run().metadata
 
 
 def repair(in_path: str | os.PathLike[str], out_path: str | os.PathLike[str]) -> LogInfo:
