@@ -62,3 +62,15 @@ def test_planner_settings_reach_the_planned_copy(tmp_path: Path) -> None:
     out = _run(["bench/bench_plan.py", str(task), "--workers", "1", "--repeat", "1",
                 "--skip-value-iteration", "--planner", "warm_start=false"], tmp_path)
     assert "plan squat_task" in out, out
+
+
+def test_replay_bench_reads_a_log(tmp_path: Path) -> None:
+    sys.path.insert(0, str(ROOT / "tests"))
+    try:
+        from test_unplanned_contacts import write_log
+    finally:
+        sys.path.pop(0)
+    log = tmp_path / "run.mcap"
+    write_log(log)
+    out = _run(["bench/bench_replay.py", str(log), "--repeat", "1"], tmp_path)
+    assert "load_run" in out and "summarize_run" in out, out
