@@ -9,7 +9,10 @@ overlap and that kept feet do not slide.
 
 from __future__ import annotations
 
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 import pinocchio as pin
@@ -82,6 +85,42 @@ def test_the_feet_never_overlap(plan: dict) -> None:
             assert _separated(left, right), record["id"]
 
 
+class _Scene(NamedTuple):
+    """PyBullet with the task's environment and robot: its client, the robot, the scene's
+    bodies (id -> name) and the robot's links (name -> index)."""
+
+    cid: int
+    robot: RobotBody
+    bodies: dict[int, str]
+    links: dict[str, int]
+
+    def body(self, name: str) -> int:
+        return next(b for b, n in self.bodies.items() if n == name)
+
+    def distance(self, q: list[float], link: str, body: str, reach: float = 0.2) -> float:
+        """The closest distance of `link` to `body` with the robot at `q` (its base
+        quaternion normalised) [m]."""
+        placed = np.array(q)
+        placed[3:7] /= np.linalg.norm(placed[3:7])
+        self.robot.place(placed)
+        points = p.getClosestPoints(self.robot.body, self.body(body), reach,
+                                    linkIndexA=self.links[link], physicsClientId=self.cid)
+        return min(pt[8] for pt in points)
+
+
+@contextmanager
+def _scene(loaded: LoadedTask) -> Iterator[_Scene]:
+    cid = p.connect(p.DIRECT)
+    try:
+        bodies = build_environment(cid, loaded.environment)
+        robot = RobotBody.load(cid, loaded.urdf_path)
+        links = {p.getJointInfo(robot.body, j, physicsClientId=cid)[12].decode(): j
+                 for j in range(p.getNumJoints(robot.body, physicsClientId=cid))}
+        yield _Scene(cid, robot, bodies, links)
+    finally:
+        p.disconnect(cid)
+
+
 def _clearance(cid: int, robot: RobotBody, bodies: dict[int, str], qs: list[np.ndarray]) -> float:
     worst = np.inf
     for q in qs:
@@ -101,10 +140,8 @@ def _line(qa: np.ndarray, qb: np.ndarray, n: int = 8) -> list[np.ndarray]:
 
 
 def test_via_poses_keep_the_body_clearer_of_the_vehicle(loaded: LoadedTask, plan: dict) -> None:
-    cid = p.connect(p.DIRECT)
-    try:
-        bodies = build_environment(cid, loaded.environment)
-        robot = RobotBody.load(cid, loaded.urdf_path)
+    with _scene(loaded) as scene:
+        cid, robot, bodies = scene.cid, scene.robot, scene.bodies
         chosen = _chosen(plan)
         gains = []
         for k, transition in enumerate(plan["transitions"]):
@@ -126,8 +163,6 @@ def test_via_poses_keep_the_body_clearer_of_the_vehicle(loaded: LoadedTask, plan
         assert gains, "the car egress plan has via poses"
         assert min(gains) > -0.01  # never notably worse than the straight blend
         assert max(gains) > 0.005  # and better somewhere (by what a via must add)
-    finally:
-        p.disconnect(cid)
 
 
 def test_the_torso_rests_on_the_bar_without_sinking_into_it(loaded: LoadedTask,
@@ -135,25 +170,12 @@ def test_the_torso_rests_on_the_bar_without_sinking_into_it(loaded: LoadedTask,
     """A point contact lets only the body around the point touch its surface: PyBullet's
     torso box, not the planner's spheres, stays out of the bar the chest leans on (a torso
     turned on the chest point sank its edge 4-7 cm into the bar before)."""
-    cid = p.connect(p.DIRECT)
-    try:
-        bodies = build_environment(cid, loaded.environment)
-        robot = RobotBody.load(cid, loaded.urdf_path)
-        bar = next(b for b, name in bodies.items() if name == "dash_bar")
-        torso = next(j for j in range(p.getNumJoints(robot.body, physicsClientId=cid))
-                     if p.getJointInfo(robot.body, j, physicsClientId=cid)[12] == b"utorso")
+    with _scene(loaded) as scene:
         leaning = [r for r in _chosen(plan) + transition_records(plan)
                    if r["feasible"] and any(c["contact"] == "chest" for c in r["contacts"])]
         assert len(leaning) >= 3
         for record in leaning:
-            q = np.array(record["q"])
-            q[3:7] /= np.linalg.norm(q[3:7])
-            robot.place(q)
-            points = p.getClosestPoints(robot.body, bar, 0.1, linkIndexA=torso,
-                                        physicsClientId=cid)
-            assert min(pt[8] for pt in points) > -0.015, record["id"]
-    finally:
-        p.disconnect(cid)
+            assert scene.distance(record["q"], "utorso", "dash_bar", 0.1) > -0.015, record["id"]
 
 
 def test_the_seated_swing_puts_the_thigh_into_the_seat_frame_and_pybullet_agrees(
@@ -170,21 +192,9 @@ def test_the_seated_swing_puts_the_thigh_into_the_seat_frame_and_pybullet_agrees
     assert seated["clearance_pair"] == "r_uleg/seat_frame"
     assert -0.04 < seated["clearance"] < seated["clearance_ends"] - 0.005
     assert left["clearance"] > 0.0
-    cid = p.connect(p.DIRECT)
-    try:
-        bodies = build_environment(cid, loaded.environment)
-        robot = RobotBody.load(cid, loaded.urdf_path)
-        frame = next(b for b, name in bodies.items() if name == "seat_frame")
-        thigh = next(j for j in range(p.getNumJoints(robot.body, physicsClientId=cid))
-                     if p.getJointInfo(robot.body, j, physicsClientId=cid)[12] == b"r_uleg")
-        q = np.array(seated["clearance_q"])
-        q[3:7] /= np.linalg.norm(q[3:7])
-        robot.place(q)
-        points = p.getClosestPoints(robot.body, frame, 0.1, linkIndexA=thigh,
-                                    physicsClientId=cid)
-        assert abs(min(pt[8] for pt in points) - seated["clearance"]) < 0.002
-    finally:
-        p.disconnect(cid)
+    with _scene(loaded) as scene:
+        distance = scene.distance(seated["clearance_q"], "r_uleg", "seat_frame", 0.1)
+        assert abs(distance - seated["clearance"]) < 0.002
 
 
 def test_the_poses_close_to_an_obstacle_are_the_ones_pybullet_finds_close(
@@ -201,31 +211,19 @@ def test_the_poses_close_to_an_obstacle_are_the_ones_pybullet_finds_close(
 
     margins = collision_margins(loaded)
     reported = {p["pose"] for p in close_to_obstacles(plan, margins)}
-    cid = p.connect(p.DIRECT)
-    try:
-        bodies = {name: b for b, name in build_environment(cid, loaded.environment).items()}
-        robot = RobotBody.load(cid, loaded.urdf_path)
-        links = {p.getJointInfo(robot.body, j, physicsClientId=cid)[12].decode(): j
-                 for j in range(p.getNumJoints(robot.body, physicsClientId=cid))}
+    with _scene(loaded) as scene:
         measured = 0
         for record in passed_poses(plan):
             if record.get("obstacle_pair") is None:
                 continue  # nothing within reach
             link, body = record["obstacle_pair"].split("/")
-            q = np.array(record["q"])
-            q[3:7] /= np.linalg.norm(q[3:7])
-            robot.place(q)
-            points = p.getClosestPoints(robot.body, bodies[body], 0.5, linkIndexA=links[link],
-                                        physicsClientId=cid)
-            distance = min(pt[8] for pt in points)
+            distance = scene.distance(record["q"], link, body, 0.5)
             assert abs(distance - record["obstacle_clearance"]) < 0.002, record["id"]
             half = 0.5 * margins[record["id"].split("/")[0]]
             if abs(distance - half) > 0.002:
                 assert (record["id"] in reported) == (distance < half), record["id"]
             measured += 1
         assert measured >= 10
-    finally:
-        p.disconnect(cid)
 
 
 def test_the_chest_lies_on_the_bar_face_not_above_it(loaded: LoadedTask, plan: dict) -> None:

@@ -24,8 +24,8 @@ import numpy as np
 import pinocchio as pin
 from scipy.spatial import ConvexHull, QhullError
 
-from contactplan.analysis.rundata import RunData, foot_specs, is_urdf
-from contactplan.analysis.slides import LOAD_SHARE, G
+from contactplan.analysis.rundata import G, RunData, foot_specs, is_urdf
+from contactplan.analysis.slides import LOAD_SHARE
 
 OTHER_CONTACT_SHARE = 0.02  # of the weight: another link pressing more is part of the support
 FEET_SHARE = 0.8  # of the weight: feet carrying less are not what holds the body up

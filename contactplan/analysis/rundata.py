@@ -26,6 +26,7 @@ from contactplan.log import LOG_FORMAT, LoggedAttachment, LogInfo, LogPass
 from contactplan.log.reader import LogFormatError
 
 OPERATOR_TOPIC = "/operator/inputs"
+G = 9.81  # [m/s^2]
 LIBRARY_PREFIX = "contactplan/"  # what RunLogger writes into the MCAP header's library field
 
 
@@ -462,6 +463,14 @@ def environment_spec(files: list[tuple[str, Any]]) -> Any:
 def attached_environment(run: RunData) -> Any:
     """The environment file the run attached, validated, or None."""
     return environment_spec(yaml_attachments(run))
+
+
+def robot_weight(run: RunData) -> float | None:
+    """The robot's weight [N] from the log's metadata (`robot.mass`), or None without it."""
+    try:
+        return float(run.metadata.get("robot", {})["mass"]) * G
+    except (KeyError, TypeError, ValueError):
+        return None
 
 
 def foot_specs(run: RunData) -> dict[str, tuple[str, list[str]]]:

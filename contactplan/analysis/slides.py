@@ -19,12 +19,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from contactplan.analysis.rundata import RunData, foot_specs
+from contactplan.analysis.rundata import RunData, foot_specs, robot_weight
 
 LOAD_SHARE = 0.05  # of the robot's weight: a foot carrying less is not standing on anything
 MIN_LOAD = 50.0  # [N] the same when the log does not give the robot's mass
 SLIDE_REPORTED = 0.01  # [m] a corner displacement smaller than this is not reported
-G = 9.81
 
 
 @dataclass(frozen=True)
@@ -49,11 +48,8 @@ def sole_corners(run: RunData) -> dict[str, list[str]]:
 
 def load_threshold(run: RunData) -> float:
     """Upward force above which a foot counts as loaded [N]."""
-    try:
-        mass = float(run.metadata.get("robot", {})["mass"])
-    except (KeyError, TypeError, ValueError):
-        return MIN_LOAD
-    return LOAD_SHARE * mass * G
+    weight = robot_weight(run)
+    return MIN_LOAD if weight is None else LOAD_SHARE * weight
 
 
 @dataclass(frozen=True)

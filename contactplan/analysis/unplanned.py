@@ -30,13 +30,13 @@ from contactplan.analysis.rundata import (
     RunData,
     attached_environment,
     is_urdf,
+    robot_weight,
     yaml_attachments,
 )
 
 MERGE_GAP_S = 0.05  # as the replay's contact timeline
 FORCE_SHARE = 0.03  # of the robot's weight: a touch whose peak stays below it is grazing
 MIN_FORCE = 30.0  # [N] the same when the log does not give the robot's mass
-G = 9.81
 
 
 @dataclass(frozen=True)
@@ -138,11 +138,8 @@ def planned_pairs(phases: list[tuple[str, list[tuple[str, str]]]], links: _Links
 
 def force_threshold(run: RunData) -> float:
     """Peak force [N] from which an unplanned touch is reported."""
-    try:
-        mass = float(run.metadata.get("robot", {})["mass"])
-    except (KeyError, TypeError, ValueError):
-        return MIN_FORCE
-    return FORCE_SHARE * mass * G
+    weight = robot_weight(run)
+    return MIN_FORCE if weight is None else FORCE_SHARE * weight
 
 
 def unplanned_contacts(run: RunData) -> list[UnplannedContact]:
