@@ -31,9 +31,10 @@ from contactplan.plan.statics import force_boxes, statics_matrices
 from contactplan.spec.project import LoadedTask, load_task
 
 PENETRATION_LIMIT = -0.02  # m: sphere approximations of boxes may graze this much
-# m: what the exact primitives may overlap an obstacle (a body nothing may touch, like a roof
-# tube); the spheres miss a box's edges by up to 3.3 cm and its corners by up to 5.9 cm
-OBSTACLE_PENETRATION_LIMIT = -0.01
+# m: what the exact primitives may overlap an obstacle: nothing (a body nothing may touch,
+# like a roof tube); the spheres, judged above, miss a box's edges by up to 3.3 cm and its
+# corners by up to 5.9 cm, so the exact geometry decides
+OBSTACLE_PENETRATION_LIMIT = 0.0
 
 
 @dataclass
