@@ -65,11 +65,12 @@ WEIGHT = 1800.0  # [N]: a supporting foot must carry 2 % of it, 36 N, once expec
 
 
 def _run_supported(fsm: PhaseStateMachine, until: float, right: Callable[[float], float],
-                   loaded: frozenset[str] = frozenset({"l_foot", "r_foot"})) -> float:
+                   loaded: frozenset[str] = frozenset({"l_foot", "r_foot"}),
+                   feet_share: float = 1.0) -> float:
     t = 0.0
     while t < until and not (fsm.finished or fsm.aborted):
         fsm.tick(Observation(t, 0.0, 0.0, {"l_foot": 900.0, "r_foot": right(t)}, loaded,
-                             WEIGHT))
+                             WEIGHT, feet_share))
         t = round(t + 0.01, 2)
     return t
 
@@ -89,6 +90,18 @@ def test_a_short_unloading_or_an_unloaded_swing_foot_is_not_a_lost_contact() -> 
     fsm = _machine()  # the feed-forward does not load the right foot: it may carry nothing
     _run_supported(fsm, 8.0, lambda t: 0.0, loaded=frozenset({"l_foot"}))
     assert fsm.aborted is None
+
+
+def test_a_foot_lost_while_another_contact_carries_the_body_is_not_a_lost_support() -> None:
+    """Seated on a hip that carries most of the body (the feed-forward puts 30 % of the weight
+    on the feet), a foot lifted by the other leg's push is not a loss of support; with 60 %
+    on the feet (`abort.support_feet_share` 0.5) it is."""
+    fsm = _machine()
+    _run_supported(fsm, 8.0, lambda t: 20.0 if t >= 3.0 else 500.0, feet_share=0.3)
+    assert fsm.aborted is None
+    fsm = _machine()
+    stop = _run_supported(fsm, 8.0, lambda t: 20.0 if t >= 3.0 else 500.0, feet_share=0.6)
+    assert fsm.aborted is not None and "r_foot lost its contact" in fsm.aborted and stop == 3.51
 
 
 def test_the_lost_contact_check_can_be_switched_off() -> None:

@@ -159,20 +159,23 @@ class Executor:
                 out.append(contact)
         return out
 
-    def _loaded_supports(self, support: list) -> frozenset[str]:
+    def _loaded_supports(self, support: list) -> tuple[frozenset[str], float]:
         """The supporting feet this tick's feed-forward force distribution loads with at least
-        `abort.support_expected` of the weight (normal force over the foot's points)."""
+        `abort.support_expected` of the weight (normal force over the foot's points), and the
+        share of the weight it puts on the feet together."""
         floor = self.task.abort.support_expected * self._weight
         out = []
+        total = 0.0
         for contact in support:
             if contact.name not in self.feet:
                 continue
             normal = np.asarray(contact.normal, dtype=float)
             load = sum(float(normal @ self.statics.forces[p["frame"]]) for p in contact.points
                        if p["frame"] in self.statics.forces)
+            total += load
             if load >= floor:
                 out.append(contact.name)
-        return frozenset(out)
+        return frozenset(out), total / self._weight if self._weight > 0 else 0.0
 
     def _kept_contact(self, phase: int, name: str) -> PlannedContact:
         """A contact both ends of a transition hold, as the feed-forward bounds it on the way:
@@ -251,8 +254,9 @@ class Executor:
             rotation = rotation_from_quat(sensors.imu_orientation)
             tilt = float(np.arccos(np.clip(rotation[2, 2], -1.0, 1.0)))
             forces = self.estimator.upward_forces()
-            events = self.fsm.tick(Observation(sensors.time, error, tilt, forces,
-                                               self._loaded_supports(support), self._weight))
+            loaded, feet_share = self._loaded_supports(support)
+            events = self.fsm.tick(Observation(sensors.time, error, tilt, forces, loaded,
+                                               self._weight, feet_share))
             if ticks == 0:
                 events = self.fsm.events[:1] + events  # the first phase's enter event
             if self.observer is not None:

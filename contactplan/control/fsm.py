@@ -34,6 +34,8 @@ class Observation:
     # `abort.support_expected` of the weight this tick (they must carry)
     loaded_supports: frozenset[str] = frozenset()
     weight: float = 0.0  # the robot's weight [N] (0: the lost-contact check is off)
+    # the share of the weight the feed-forward puts on the feet together this tick
+    feet_share: float = 1.0
 
 
 @dataclass
@@ -128,9 +130,11 @@ class PhaseStateMachine:
 
     def _lost_support(self, obs: Observation) -> tuple[str, float] | None:
         """(foot, since when) for a supporting foot that should carry and has measured almost
-        nothing for `abort.support_lost_for` seconds; None otherwise."""
+        nothing for `abort.support_lost_for` seconds, while the feet are meant to carry the
+        body (`abort.support_feet_share`); None otherwise."""
         spec = self.task.abort
-        if spec.support_lost_below is None or obs.weight <= 0.0:
+        if spec.support_lost_below is None or obs.weight <= 0.0 or \
+                obs.feet_share < spec.support_feet_share:  # another contact carries the body
             self.unloaded_since.clear()
             return None
         floor = spec.support_lost_below * obs.weight

@@ -315,6 +315,11 @@ class AbortSpec(Spec):
     support_expected: Positive = Field(
         0.15, description="share of the weight above which a supporting foot must carry [-]")
     support_lost_for: Positive = Field(0.5, description="how long a lost contact is tolerated [s]")
+    support_feet_share: Annotated[float, Field(ge=0.0, le=1.0)] = Field(
+        0.5, description="a lost foot contact counts only while the feed-forward puts at least "
+        "this share of the weight on the feet together (the paper's threshold for the feet "
+        "carrying the body): seated on a hip that carries most of it, a foot lifted by the "
+        "other leg's push is not a lost support [-]")
 
 
 class TransitionSpec(Spec):
