@@ -27,6 +27,10 @@ app = typer.Typer(
 
 T = TypeVar("T")
 TaskArg = Annotated[Path, typer.Argument(help="task file (YAML)", show_default=False)]
+OnlyOption = Annotated[list[str] | None, typer.Option(
+    "--only", help="keep only this section of the campaign, switch the others off "
+    "(repeatable): model, friction, placement, sensors, latency, push, slip or contact_loss",
+    show_default=False)]
 
 
 def _bad_input(exc: SpecError) -> typer.Exit:
@@ -49,6 +53,25 @@ def guarded(work: Callable[[], T]) -> T:
         typer.echo(f"contactplan: internal error: {type(exc).__name__}: {exc} "
                    "(set CONTACTPLAN_DEBUG=1 for the traceback)", err=True)
         raise typer.Exit(code=3) from None
+
+
+def _campaign_sections(loaded: Any, campaign_file: Path | None,
+                       only: list[str] | None) -> list[str]:
+    """The `--only` sections, checked against the campaign (exit 2 with the reason when one
+    is unknown or off in it), before any planning or trial starts."""
+    if not only:
+        return []
+    from contactplan.spec.campaign import SectionError, load_campaign
+
+    def check() -> None:
+        try:
+            load_campaign(campaign_file, loaded, only)
+        except SectionError as exc:
+            typer.echo(f"error: --only: {exc}", err=True)
+            raise typer.Exit(code=2) from None
+
+    guarded(check)
+    return list(only)
 
 
 def _output_folder(out: Path) -> None:
@@ -214,6 +237,7 @@ def run(
     campaign_file: Annotated[
         Path | None, typer.Option("--campaign", help="campaign file for --seed (YAML)")
     ] = None,
+    only: OnlyOption = None,
     workers: Annotated[
         int | None, typer.Option("--workers", "-j", help="planning processes (default: all cores)")
     ] = None,
@@ -227,10 +251,12 @@ def run(
     from contactplan.run import execute
     from contactplan.spec.project import load_task
 
-    if campaign_file is not None and seed is None:
-        typer.echo("error: --campaign needs --seed (which trial to run)", err=True)
+    if (campaign_file is not None or only) and seed is None:
+        option = "--campaign" if campaign_file is not None else "--only"
+        typer.echo(f"error: {option} needs --seed (which trial to run)", err=True)
         raise typer.Exit(code=2)
     loaded = guarded(lambda: load_task(task))
+    sections = _campaign_sections(loaded, campaign_file, only)
     _output_folder(out)
     if plan_file is not None:
         try:
@@ -248,7 +274,7 @@ def run(
     if seed is not None:  # the same faults the campaign's trial `seed` had
         from contactplan.campaign.command import trial_faults
 
-        faults = guarded(lambda: trial_faults(loaded, document, campaign_file, seed))
+        faults = guarded(lambda: trial_faults(loaded, document, campaign_file, seed, sections))
     summary, _ = guarded(lambda: execute(loaded, document, out, gui=gui, seed=seed or 0,
                                          inputs_path=inputs, max_time=max_time,
                                          faults=faults))
@@ -302,6 +328,7 @@ def campaign(
     plan_file: Annotated[
         Path | None, typer.Option("--plan", help="use this plan.json instead of planning")
     ] = None,
+    only: OnlyOption = None,
 ) -> None:
     """Plan once, execute N randomized trials (model, environment, sensor, latency errors
     and events), report the success rate and every failure's seed."""
@@ -309,10 +336,11 @@ def campaign(
     from contactplan.spec.project import load_task
 
     loaded = guarded(lambda: load_task(task))
+    sections = _campaign_sections(loaded, campaign_file, only)
     _output_folder(out)
     summary = guarded(lambda: campaign_command(
         loaded, task, trials, seed, workers, ray_address, campaign_file, out, keep_logs,
-        as_json, max_time, plan_file))
+        as_json, max_time, plan_file, sections))
     raise typer.Exit(code=0 if summary["success_rate"] >= require else 1)
 
 

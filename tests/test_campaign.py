@@ -11,12 +11,13 @@ import numpy as np
 import pytest
 from typer.testing import CliRunner
 
+from contactplan.campaign.command import _rerun_command
 from contactplan.campaign.draw import TrialDrawer, contact_bodies, phase_holds
 from contactplan.campaign.report import summarize, text_report, wilson_interval
 from contactplan.campaign.runner import run_ray, trial_seeds
 from contactplan.campaign.trial import NONDETERMINISTIC, run_trial, signs_before
 from contactplan.cli import app, run_planner
-from contactplan.spec.campaign import CampaignSpec, load_campaign
+from contactplan.spec.campaign import CampaignSpec, SectionError, load_campaign, only_sections
 from contactplan.spec.errors import SpecError
 from contactplan.spec.project import load_task
 
@@ -52,6 +53,39 @@ def test_switching_a_section_off_leaves_the_other_draws_alone(setup: tuple) -> N
     assert quiet.placement == {} and quiet.pushes == []
     assert quiet.inertia == full.inertia and quiet.noise == full.noise
     assert quiet.body_friction == full.body_friction and quiet.patches == full.patches
+
+
+def test_only_keeps_one_section_with_the_draws_it_had(setup: tuple) -> None:
+    loaded, _ = setup
+    full = _drawer(setup).draw(11).faults
+    alone = _drawer(setup, only_sections(CampaignSpec(), ["placement"])).draw(11).faults
+    assert alone.placement == full.placement and alone.placement
+    assert alone.inertia == {} and alone.noise is None and alone.body_friction == {}
+    assert alone.pushes == [] and alone.patches == [] and alone.contact_losses == []
+    # events one by one: the push, nothing else
+    spec = load_campaign(None, loaded, ["push"])
+    assert spec.model is None and spec.placement is None and spec.events.slip is None
+    pushed = _drawer(setup, spec).draw(11).faults
+    assert pushed.pushes == full.pushes and pushed.placement == {} and pushed.patches == []
+
+
+def test_only_refuses_unknown_and_switched_off_sections(setup: tuple) -> None:
+    with pytest.raises(SectionError, match="did you mean 'placement'"):
+        only_sections(CampaignSpec(), ["placment"])
+    with pytest.raises(SectionError, match="'latency' is off"):
+        only_sections(CampaignSpec(), ["latency"])  # off by default: nothing to keep
+    kept = only_sections(CampaignSpec(latency={"ticks_min": 1, "ticks_max": 2}), ["latency"])
+    assert kept.latency is not None and kept.model is None and kept.events.push is None
+    for args in (["campaign", str(TASK), "-n", "1", "--only", "placment"],
+                 ["campaign", str(TASK), "-n", "1", "--only", "latency"],
+                 ["run", str(TASK), "--only", "push"]):
+        result = CliRunner().invoke(app, args)
+        assert result.exit_code == 2 and "--only" in result.stderr, args
+
+
+def test_the_rerun_command_keeps_the_sections() -> None:
+    command = _rerun_command(TASK, None, None, None, ["placement", "push"])
+    assert command.endswith("--seed {seed} --only placement --only push")
 
 
 def test_draws_stay_inside_their_ranges(setup: tuple) -> None:

@@ -9,6 +9,7 @@ from __future__ import annotations
 import json
 import shlex
 import sys
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -23,10 +24,12 @@ from contactplan.spec.project import LoadedTask
 
 
 def trial_faults(
-    loaded: LoadedTask, plan: dict[str, Any], campaign: Path | None, seed: int
+    loaded: LoadedTask, plan: dict[str, Any], campaign: Path | None, seed: int,
+    only: Sequence[str] = (),
 ) -> Faults:
-    """The faults trial `seed` of a campaign (default randomization: `campaign` None) gets."""
-    spec = load_campaign(campaign, loaded)
+    """The faults trial `seed` of a campaign (default randomization: `campaign` None) gets,
+    with only the sections `only` when it is not empty."""
+    spec = load_campaign(campaign, loaded, only)
     return TrialDrawer(spec, loaded, plan).draw(seed).faults
 
 
@@ -42,11 +45,14 @@ def _read_plan(loaded: LoadedTask, path: Path) -> dict[str, Any]:
 
 
 def _rerun_command(
-    task: Path, campaign: Path | None, max_time: float | None, plan_file: Path | None
+    task: Path, campaign: Path | None, max_time: float | None, plan_file: Path | None,
+    only: Sequence[str] = (),
 ) -> str:
     words = ["contactplan", "run", str(task), "--seed", "{seed}"]
     if campaign is not None:
         words += ["--campaign", str(campaign)]
+    for section in only:
+        words += ["--only", section]
     if plan_file is not None:
         words += ["--plan", str(plan_file)]
     if max_time is not None:
@@ -67,11 +73,13 @@ def campaign_command(
     as_json: bool,
     max_time: float | None,
     plan_file: Path | None = None,
+    only: Sequence[str] = (),
 ) -> dict[str, Any]:
-    """Run the campaign, write `out/campaign.json` and the plot; returns the summary."""
+    """Run the campaign, write `out/campaign.json` and the plot; returns the summary.
+    `only`: keep these sections of the campaign, switch the others off."""
     from contactplan.cli import _progress_bar, run_planner
 
-    spec = load_campaign(campaign, loaded)
+    spec = load_campaign(campaign, loaded, only)
     seeds = trial_seeds(seed, trials)
     if plan_file is not None:
         plan = _read_plan(loaded, plan_file)
@@ -99,7 +107,7 @@ def campaign_command(
     summary = summarize(outcomes, parameters)
     out.mkdir(parents=True, exist_ok=True)
     plot = plot_outcomes(outcomes, out / "outcome_vs_parameters.png")
-    summary["rerun"] = _rerun_command(task, campaign, max_time, plan_file)
+    summary["rerun"] = _rerun_command(task, campaign, max_time, plan_file, only)
     summary["plot"] = str(plot) if plot is not None else None
     if keep_logs:
         summary["logs"] = str(logs)

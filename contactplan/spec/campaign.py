@@ -8,6 +8,7 @@ touches. The controller never sees a drawn value; it only sees the sensors.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Annotated, Any
 
@@ -190,11 +191,48 @@ class CampaignSpec(Spec):
     events: EventsSpec = Field(EventsSpec(), description="pushes, slips, contact losses")
 
 
-def load_campaign(path: Path | None, loaded: LoadedTask) -> CampaignSpec:
+# what `--only` names: the top-level sections and the events, one by one
+SECTIONS = ("model", "friction", "placement", "sensors", "latency", "push", "slip",
+            "contact_loss")
+_EVENTS = ("push", "slip", "contact_loss")
+
+
+class SectionError(ValueError):
+    """`--only` named a section that does not exist or that the campaign has switched off."""
+
+
+def only_sections(spec: CampaignSpec, keep: Sequence[str]) -> CampaignSpec:
+    """The campaign with every section but `keep` switched off (null).
+
+    Each section draws from its own random stream, so a trial keeps exactly the faults it
+    had in the full campaign for the sections kept: which kind of error breaks a behaviour
+    is read from the same seeds with one section at a time.
+    """
+    unknown = [name for name in keep if name not in SECTIONS]
+    if unknown:
+        near = closest(unknown[0], SECTIONS)
+        hint = f"did you mean {near!r}? " if near else ""
+        raise SectionError(f"unknown campaign section {unknown[0]!r}; {hint}one of "
+                           f"{', '.join(SECTIONS)}")
+    off = [name for name in keep
+           if (getattr(spec.events, name) if name in _EVENTS else getattr(spec, name)) is None]
+    if off:
+        raise SectionError(
+            f"campaign section {off[0]!r} is off in this campaign: set it in a campaign file "
+            f"(e.g. `{off[0]}: {{}}` for its defaults) to keep it")
+    events = spec.events.model_copy(
+        update={name: None for name in _EVENTS if name not in keep})
+    update: dict[str, object] = {name: None for name in SECTIONS
+                                 if name not in _EVENTS and name not in keep}
+    return spec.model_copy(update=dict(update, events=events))
+
+
+def load_campaign(path: Path | None, loaded: LoadedTask,
+                  only: Sequence[str] = ()) -> CampaignSpec:
     """Read a campaign file (None: the defaults) and check its names against the task's
     robot and environment; raise a `SpecError` naming file, line and field."""
     if path is None:
-        return CampaignSpec()
+        return only_sections(CampaignSpec(), only) if only else CampaignSpec()
     source = load_yaml(Path(path))
     spec = validate_source(CampaignSpec, source)
     bodies = {b.name for b in loaded.environment.bodies}
@@ -218,4 +256,4 @@ def load_campaign(path: Path | None, loaded: LoadedTask) -> CampaignSpec:
             check(("events", "contact_loss", "points", i), name, points, "robot point")
     if problems:
         raise SpecError(problems)
-    return spec
+    return only_sections(spec, only) if only else spec
