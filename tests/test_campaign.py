@@ -83,6 +83,19 @@ def test_only_refuses_unknown_and_switched_off_sections(setup: tuple) -> None:
         assert result.exit_code == 2 and "--only" in result.stderr, args
 
 
+def test_run_seed_only_injects_that_section_alone(tmp_path: Path, setup: tuple) -> None:
+    """`run --seed S --only push`: the log's faults are trial S's push and nothing else."""
+    from contactplan.analysis.rundata import load_run
+
+    result = CliRunner().invoke(app, ["run", str(TASK), "--seed", "11", "--only", "push",
+                                      "--max-time", "0.2", "-o", str(tmp_path), "--json"])
+    assert result.exit_code == 1, result.stderr  # stopped after 0.2 s: not finished
+    faults = json.loads(load_run(tmp_path / "run.mcap").metadata["faults"]["json"])
+    full = _drawer(setup).draw(11).faults.as_dict()
+    assert faults["pushes"] == json.loads(json.dumps(full["pushes"])) and faults["pushes"]
+    assert faults["placement"] == {} and faults["noise"] is None and faults["inertia"] == {}
+
+
 def test_the_rerun_command_keeps_the_sections() -> None:
     command = _rerun_command(TASK, None, None, None, ["placement", "push"])
     assert command.endswith("--seed {seed} --only placement --only push")
