@@ -17,6 +17,7 @@ from pathlib import Path
 from typing import Any
 
 from contactplan.campaign.trial import run_trial
+from contactplan.parallel import exit_with_parent
 
 Progress = Callable[[int, int], None]
 
@@ -55,9 +56,10 @@ def run_local(
             if progress is not None:
                 progress(len(outcomes), len(seeds))
         return [outcomes[s] for s in seeds]
-    # spawn: each worker builds its own PyBullet and pinocchio state from scratch
+    # spawn: each worker builds its own PyBullet and pinocchio state from scratch; it ends
+    # when this process dies (a killed campaign leaves no trials running)
     context = multiprocessing.get_context("spawn")
-    with ProcessPoolExecutor(workers, mp_context=context) as pool:
+    with ProcessPoolExecutor(workers, mp_context=context, initializer=exit_with_parent) as pool:
         futures = {
             pool.submit(
                 run_trial, task_path, plan, campaign, seed, _log_dir(logs, seed), max_time

@@ -19,6 +19,7 @@ from typing import Any
 import numpy as np
 
 from contactplan import __version__
+from contactplan.parallel import exit_with_parent
 from contactplan.plan import evaluate as _evaluate
 from contactplan.plan.candidates import (
     CandidateDescriptor,
@@ -87,12 +88,18 @@ class InfeasiblePlanError(Exception):
         super().__init__("; ".join(lines))
 
 
+def _init_worker(ctx: Context) -> None:
+    """A plan worker: the parent's models, and no life beyond the planning process's."""
+    adopt_context(ctx)
+    exit_with_parent()
+
+
 def _pool(ctx: Context, workers: int) -> ProcessPoolExecutor:
     """The process pool of a plan: forked workers inherit the imported modules and the
     parent's models (adopt_context). One pool serves every parallel stage (candidates,
     support poses, via poses), so the workers are forked once."""
     context = multiprocessing.get_context("fork")
-    return ProcessPoolExecutor(workers, mp_context=context, initializer=adopt_context,
+    return ProcessPoolExecutor(workers, mp_context=context, initializer=_init_worker,
                                initargs=(ctx,))
 
 
