@@ -3,6 +3,7 @@ the same trials on local processes and on Ray."""
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 from pathlib import Path
@@ -94,6 +95,18 @@ def test_run_seed_only_injects_that_section_alone(tmp_path: Path, setup: tuple) 
     full = _drawer(setup).draw(11).faults.as_dict()
     assert faults["pushes"] == json.loads(json.dumps(full["pushes"])) and faults["pushes"]
     assert faults["placement"] == {} and faults["noise"] is None and faults["inertia"] == {}
+
+
+def test_the_draws_campaign_injects_only_a_tiny_force_noise(setup: tuple) -> None:
+    loaded, _ = setup
+    spec = load_campaign(ROOT / "docs" / "examples" / "campaign_draws.yaml", loaded)
+    faults = _drawer(setup, spec).draw(3).faults
+    assert faults.noise is not None and faults.noise.foot_force_sigma == 0.01
+    others = {k: v for k, v in dataclasses.asdict(faults.noise).items()
+              if k != "foot_force_sigma"}
+    assert all(not np.any(v) for v in others.values()), others
+    assert faults.placement == {} and faults.inertia == {} and faults.pushes == []
+    assert faults.body_friction == {} and faults.patches == [] and faults.contact_losses == []
 
 
 def test_the_rerun_command_keeps_the_sections() -> None:
