@@ -24,13 +24,17 @@ def _watch(parent: int, period: float) -> None:
             os._exit(1)
 
 
-def exit_with_parent(period: float = CHECK_PERIOD) -> None:
+def exit_with_parent(parent: int | None = None, period: float = CHECK_PERIOD) -> None:
     """Pool initializer: end this worker within `period` of its parent's death.
 
-    A daemon thread compares the parent's pid with the one at start-up (a dead parent's
-    children are adopted by another process); `os._exit` ends the worker without running
-    the pool machinery's clean-up, which would wait on the dead parent's pipes.
+    `parent`: the pid of the process that made the pool (`os.getpid()` there, passed in the
+    pool's `initargs`, so a parent that died before the worker got here is noticed too);
+    None takes the worker's parent at start-up. A daemon thread compares it with the
+    worker's current parent (a dead parent's children are adopted by another process);
+    `os._exit` ends the worker without the pool machinery's clean-up, which would wait on
+    the dead parent's pipes.
     """
-    parent = os.getppid()
+    if parent is None:
+        parent = os.getppid()
     threading.Thread(target=_watch, args=(parent, period), daemon=True,
                      name="exit-with-parent").start()

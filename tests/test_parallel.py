@@ -27,7 +27,8 @@ PARENT = textwrap.dedent("""
     if __name__ == "__main__":
         initializer = exit_with_parent if sys.argv[2] == "watched" else None
         context = multiprocessing.get_context(sys.argv[3])
-        pool = ProcessPoolExecutor(2, mp_context=context, initializer=initializer)
+        pool = ProcessPoolExecutor(2, mp_context=context, initializer=initializer,
+                                   initargs=(os.getpid(),) if initializer else ())
         for _ in range(2):
             pool.submit(job, sys.argv[1])
         time.sleep(600)
@@ -81,3 +82,12 @@ def test_workers_end_when_their_parent_is_killed(tmp_path: Path, method: str) ->
 def test_without_the_watch_workers_outlive_a_killed_parent(tmp_path: Path) -> None:
     """The failure the watch prevents (so the test above can fail)."""
     assert len(_workers_after_parent_killed(tmp_path, "bare", "fork")) == 2
+
+
+def test_a_parent_that_died_before_the_worker_started_is_noticed() -> None:
+    """The pool passes its own pid; a worker whose parent is already another process ends."""
+    code = ("import time; from contactplan.parallel import exit_with_parent; "
+            "exit_with_parent(parent=-1, period=0.05); time.sleep(30)")
+    started = time.monotonic()
+    result = subprocess.run([sys.executable, "-c", code], timeout=20)
+    assert result.returncode == 1 and time.monotonic() - started < 10

@@ -59,7 +59,8 @@ def run_local(
     # spawn: each worker builds its own PyBullet and pinocchio state from scratch; it ends
     # when this process dies (a killed campaign leaves no trials running)
     context = multiprocessing.get_context("spawn")
-    with ProcessPoolExecutor(workers, mp_context=context, initializer=exit_with_parent) as pool:
+    with ProcessPoolExecutor(workers, mp_context=context, initializer=exit_with_parent,
+                             initargs=(os.getpid(),)) as pool:
         futures = {
             pool.submit(
                 run_trial, task_path, plan, campaign, seed, _log_dir(logs, seed), max_time

@@ -88,10 +88,10 @@ class InfeasiblePlanError(Exception):
         super().__init__("; ".join(lines))
 
 
-def _init_worker(ctx: Context) -> None:
+def _init_worker(ctx: Context, parent: int) -> None:
     """A plan worker: the parent's models, and no life beyond the planning process's."""
     adopt_context(ctx)
-    exit_with_parent()
+    exit_with_parent(parent)
 
 
 def _pool(ctx: Context, workers: int) -> ProcessPoolExecutor:
@@ -100,7 +100,7 @@ def _pool(ctx: Context, workers: int) -> ProcessPoolExecutor:
     support poses, via poses), so the workers are forked once."""
     context = multiprocessing.get_context("fork")
     return ProcessPoolExecutor(workers, mp_context=context, initializer=_init_worker,
-                               initargs=(ctx,))
+                               initargs=(ctx, os.getpid()))
 
 
 def _solve_all(loaded: LoadedTask, descriptors: list[CandidateDescriptor], workers: int,
