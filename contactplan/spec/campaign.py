@@ -206,8 +206,10 @@ def only_sections(spec: CampaignSpec, keep: Sequence[str]) -> CampaignSpec:
 
     Each section draws from its own random stream, so a trial keeps exactly the faults it
     had in the full campaign for the sections kept: which kind of error breaks a behaviour
-    is read from the same seeds with one section at a time.
+    is read from the same seeds with one section at a time. Nothing to keep: `spec` as it is.
     """
+    if not keep:
+        return spec
     unknown = [name for name in keep if name not in SECTIONS]
     if unknown:
         near = closest(unknown[0], SECTIONS)
@@ -232,7 +234,7 @@ def load_campaign(path: Path | None, loaded: LoadedTask,
     """Read a campaign file (None: the defaults) and check its names against the task's
     robot and environment; raise a `SpecError` naming file, line and field."""
     if path is None:
-        return only_sections(CampaignSpec(), only) if only else CampaignSpec()
+        return only_sections(CampaignSpec(), only)
     source = load_yaml(Path(path))
     spec = validate_source(CampaignSpec, source)
     bodies = {b.name for b in loaded.environment.bodies}
@@ -256,4 +258,4 @@ def load_campaign(path: Path | None, loaded: LoadedTask,
             check(("events", "contact_loss", "points", i), name, points, "robot point")
     if problems:
         raise SpecError(problems)
-    return only_sections(spec, only) if only else spec
+    return only_sections(spec, only)
